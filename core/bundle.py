@@ -1,0 +1,176 @@
+"""Flat line bundles from closed dual one-forms: transition values ψ(U_τ, U_σ) (paper §6).
+
+Conventions:
+
+* A flat U(1) connection is a closed discrete dual one-form ω, stored as ``phase`` (nt,) in
+  turns on every triangle: ω(*η) = exp(2πi·phase[η]) on the dual edge from the lower tet of η to
+  the higher one (boundary triangles carry 0). Real bundles have phase ∈ {0, ½} (ω = ±1).
+* Transitions: x_U = ψ(U, V) x_V. Crossing η from tet a (lower) to tet b (higher), the
+  conditions of §6 read ψ(U_b, U_σ) = ω(*η) ψ(U_a, U_σ) for every simplex σ ⊂ η.
+* Gauge: ψ(U_τ0, U_σ) = 1 at the lowest-index tet τ0 of each star.
+
+ψ(U_·, U_σ) is a potential of ω on the star of σ (a disk for an edge, a ball for a vertex): it
+exists iff ω is closed (holonomy 1 around every interior edge). We compute it for all stars at
+once: one multi-source BFS forest (``scipy.sparse.csgraph``) over the star-link graph, then the
+phases summed along tree paths by pointer jumping, then every link checked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+from .mesh import TetMesh
+
+
+class BundleError(ValueError):
+    """The requested connection is not flat / not valid on this mesh."""
+
+
+@dataclass(frozen=True, eq=False)
+class Bundle:
+    """Transition values of a flat line bundle for every tet and its vertices and edges."""
+
+    phase: np.ndarray  #: (nt,) ω per triangle in turns (lower tet -> higher tet)
+    psi_vertex: np.ndarray  #: (m,4) complex128, ψ(U_τ, U_v) for local vertex i of tet τ
+    psi_edge: np.ndarray  #: (m,6) complex128, ψ(U_τ, U_e) for local edge j (LOCAL_EDGES)
+    real: bool  #: every ψ is ±1 (a real line bundle)
+
+    @cached_property
+    def psi_p2(self) -> np.ndarray:
+        """(m,10) transition values for the P2 local nodes: 4 vertices, then 6 edges."""
+        return np.hstack([self.psi_vertex, self.psi_edge])
+
+    def psi(self, order: int = 1) -> np.ndarray:
+        """Transition values for the local DOFs of Lagrange elements of ``order`` (1 or 2);
+        real (±1, float64) for a real bundle, complex128 otherwise."""
+        if order not in (1, 2):
+            raise ValueError("element order must be 1 or 2")
+        p = self.psi_vertex if order == 1 else self.psi_p2
+        return p.real.copy() if self.real else p
+
+    @property
+    def trivial(self) -> bool:
+        """True when every transition value is 1 (the gauge makes trivial ω give ψ ≡ 1)."""
+        return bool(np.all(self.psi_vertex == 1) and np.all(self.psi_edge == 1))
+
+
+def _star_potential(n_nodes: int, a: np.ndarray, b: np.ndarray, w: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Potential p (turns) on star nodes with p[b] - p[a] = w on links, gauged to 0 at the
+    lowest node of each connected star; returns (p, residual per link mod 1 in [-½, ½))."""
+    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes)).tocsr()
+    _, lab = connected_components(g, directed=False)
+    _, roots = np.unique(lab, return_index=True)  # lowest node of each component
+    # a super-source linked to every root turns the forest search into one BFS
+    s = n_nodes
+    rows = np.concatenate([a, np.full(roots.size, s)])
+    cols = np.concatenate([b, roots])
+    big = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(s + 1, s + 1)).tocsr()
+    _, pred = breadth_first_order(big, s, directed=False, return_predecessors=True)
+    pred = pred[:s]
+    is_root = pred == s
+    # phase of the tree edge pred -> node: +w if the link is (pred, node), -w if (node, pred)
+    code = a.astype(np.int64) * (s + 1) + b
+    order = np.argsort(code)
+    code_s = code[order]
+    nodes = np.flatnonzero(~is_root)
+    p_of = pred[nodes].astype(np.int64)
+    step = np.zeros(s)
+    fwd = p_of * (s + 1) + nodes
+    i = np.searchsorted(code_s, fwd)
+    hit = (i < code_s.size) & (code_s[np.minimum(i, code_s.size - 1)] == fwd)
+    step[nodes[hit]] = w[order[i[hit]]]
+    bwd = nodes[~hit].astype(np.int64) * (s + 1) + p_of[~hit]
+    j = np.searchsorted(code_s, bwd)
+    step[nodes[~hit]] = -w[order[j]]
+    # pointer jumping: acc[v] = sum of steps from anc[v] down to v
+    anc = np.where(is_root, np.arange(s), pred)
+    acc = step
+    while True:
+        nxt = anc[anc]
+        if np.array_equal(nxt, anc):
+            break
+        acc = acc + acc[anc]
+        anc = nxt
+    p = np.mod(acc, 1.0)
+    res = np.mod(p[b] - p[a] - w + 0.5, 1.0) - 0.5
+    return p, res
+
+
+def _psi_from_potential(p: np.ndarray, real: bool) -> np.ndarray:
+    if real:
+        half = np.rint(2.0 * p).astype(np.int64) % 2
+        return np.where(half == 0, 1.0, -1.0).astype(np.complex128)
+    return np.exp(2j * np.pi * p)
+
+
+def make_bundle(mesh: TetMesh, phase: np.ndarray, tol: float = 1e-9) -> Bundle:
+    """Build the transition values ψ(U_τ, U_σ) for all tets τ and their vertices and edges.
+
+    Raises :class:`BundleError` naming the interior edges around which ω is not closed (its
+    holonomy around the edge is not 1), since then no ψ satisfies the conditions of §6.
+    """
+    phase = np.asarray(phase, dtype=np.float64)
+    nt = len(mesh.triangles)
+    if phase.shape != (nt,):
+        raise BundleError(f"phase must have one value per triangle ({nt}), got {phase.shape}")
+    phase = np.where(mesh.interior_triangles, np.mod(phase, 1.0), 0.0)
+    real = bool(np.all(np.isin(phase, (0.0, 0.5))))
+    m = mesh.n_tets
+    a, b, tri = mesh.star_links("edge")
+    p_e, res = _star_potential(6 * m, a, b, phase[tri])
+    bad = np.abs(res) > tol
+    if bad.any():
+        tets_e = mesh.tet_edges.ravel()
+        edges = np.unique(tets_e[a[bad]])
+        shown = ", ".join(str(mesh.edges[e].tolist()) for e in edges[:5])
+        raise BundleError(
+            f"the connection is not flat: its holonomy around {edges.size} interior edge(s) "
+            f"is not 1 (e.g. edges {shown}); use a closed cochain (a cohomology class)"
+        )
+    a, b, tri = mesh.star_links("vertex")
+    p_v, res = _star_potential(4 * m, a, b, phase[tri])
+    if np.abs(res).max(initial=0.0) > tol:  # cannot happen once edges are closed (§6 proof)
+        raise BundleError("internal: vertex stars inconsistent although edges are closed")
+    return Bundle(phase=phase, psi_vertex=_psi_from_potential(p_v, real).reshape(m, 4),
+                  psi_edge=_psi_from_potential(p_e, real).reshape(m, 6), real=real)
+
+
+def trivial_bundle(mesh: TetMesh) -> Bundle:
+    """The trivial real line bundle M × R (ψ ≡ 1)."""
+    m = mesh.n_tets
+    return Bundle(phase=np.zeros(len(mesh.triangles)),
+                  psi_vertex=np.ones((m, 4), np.complex128),
+                  psi_edge=np.ones((m, 6), np.complex128), real=True)
+
+
+def z2_phase(cocycles: np.ndarray, holonomy: np.ndarray | list[int]) -> np.ndarray:
+    """Phase (turns) of the real bundle Σ h_i γ_i for Z2 cocycles γ_i (g, nt) and h ∈ {0,1}^g:
+    ω = (-1)^{Σ h_i γ_i} (paper §8, z ↦ (-1)^z)."""
+    h = np.asarray(holonomy, dtype=np.int64).ravel()
+    cocycles = np.atleast_2d(cocycles)
+    if h.size != cocycles.shape[0]:
+        raise BundleError(
+            f"holonomy needs one entry per Z2 generator ({cocycles.shape[0]}), got {h.size}"
+        )
+    if not np.all(np.isin(h, (0, 1))):
+        raise BundleError("holonomy entries must be 0 (no flip) or 1 (sign flip)")
+    s = (h[:, None] * cocycles.astype(np.int64)).sum(0) % 2
+    return 0.5 * s
+
+
+def u1_phase(cocycles: np.ndarray, angles: np.ndarray | list[float]) -> np.ndarray:
+    """Phase (turns) of the U(1) bundle with holonomy exp(2πi θ_j) around the j-th free
+    generator: ω = exp(2πi Σ θ_j c_j) for integer cocycles c_j (r, nt)."""
+    th = np.asarray(angles, dtype=np.float64).ravel()
+    cocycles = np.atleast_2d(cocycles)
+    if th.size != cocycles.shape[0]:
+        raise BundleError(
+            f"need one phase per free generator ({cocycles.shape[0]}), got {th.size}"
+        )
+    return np.mod(th @ cocycles.astype(np.float64), 1.0)

@@ -1,0 +1,514 @@
+"""Tetrahedral meshes of 3-manifolds: validation, orientation and incidence (stage 0).
+
+Conventions (written down once, used by every stage):
+
+* A tet ``(v0, v1, v2, v3)`` is *positively oriented* when ``det[x1-x0, x2-x0, x3-x0] > 0`` in
+  its corner coordinates. Inverted tets are reoriented by swapping local vertices 2 and 3.
+* Local face ``i`` of a tet is the triangle opposite local vertex ``i`` (``LOCAL_FACES``);
+  local edges are ``LOCAL_EDGES`` = (0,1), (0,2), (0,3), (1,2), (1,3), (2,3).
+* Global triangles and edges are sorted vertex-id tuples, numbered in lexicographic order.
+* The dual edge across an interior triangle is oriented from its lower tet index to its higher
+  one: ``triangle_tets[t] = (lo, hi)``; boundary triangles have ``hi = -1``.
+
+A closed manifold made by gluing (3-torus, platycosms, dodecahedral spaces) is the same object:
+``tets`` hold *identified* vertex ids and ``corner_coords`` hold each tet's corners in the
+fundamental domain's model coordinates (``points`` then only places a representative copy of each
+vertex, for display). Vertex ids alone must form a simplicial complex (no two tets on the same
+vertex set, no repeated vertex in a tet): refine the fundamental domain until they do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .metric import EUCLIDEAN, Metric
+
+LOCAL_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
+LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
+#: local edges contained in local face i (indices into LOCAL_EDGES)
+FACE_EDGES = np.array([[3, 4, 5], [1, 2, 5], [0, 2, 4], [0, 1, 3]], dtype=np.int64)
+
+
+class MeshError(ValueError):
+    """The input is not a valid tetrahedral mesh of a 3-manifold; the message says what to do."""
+
+
+def _name_some(ids: np.ndarray, what: str, limit: int = 8) -> str:
+    ids = np.asarray(ids).ravel()
+    shown = ", ".join(str(int(i)) for i in ids[:limit])
+    more = f" and {ids.size - limit} more" if ids.size > limit else ""
+    return f"{what} {shown}{more}"
+
+
+def signed_volumes(corners: np.ndarray) -> np.ndarray:
+    """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners."""
+    d = corners[:, 1:, :] - corners[:, :1, :]
+    return np.einsum("ij,ij->i", d[:, 0], np.cross(d[:, 1], d[:, 2])) / 6.0
+
+
+def _unique_rows(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unique rows (lexicographic) of an int array with entries in [0, n), and the inverse map.
+
+    Rows are packed into one int64 key when n**width fits, so the sort is one-dimensional."""
+    w = a.shape[1]
+    if float(n) ** w < 2.0**62:
+        key = np.zeros(len(a), dtype=np.int64)
+        for j in range(w):
+            key = key * n + a[:, j]
+        ukey, inv = np.unique(key, return_inverse=True)
+        uniq = np.empty((len(ukey), w), dtype=np.int64)
+        for j in range(w - 1, -1, -1):
+            uniq[:, j] = ukey % n
+            ukey = ukey // n
+        return uniq, inv.ravel()
+    uniq, inv = np.unique(a, axis=0, return_inverse=True)
+    return uniq, inv.ravel()
+
+
+@dataclass(frozen=True, eq=False)
+class TetMesh:
+    """A validated, positively oriented tetrahedral mesh of a compact 3-manifold.
+
+    Build it with :meth:`from_arrays` (which validates) or :func:`load_mesh`. Incidence arrays
+    are computed on first use and cached.
+    """
+
+    points: np.ndarray  #: (n,3) float64 vertex positions (a representative copy when glued)
+    tets: np.ndarray  #: (m,4) int64 vertex ids, positively oriented
+    corner_coords: np.ndarray | None = None  #: (m,4,3) model coordinates per tet corner (glued)
+    metric: Metric = field(default=EUCLIDEAN)  #: Riemannian metric in model coordinates
+    name: str = ""
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_arrays(
+        cls,
+        points: np.ndarray,
+        tets: np.ndarray,
+        corner_coords: np.ndarray | None = None,
+        metric: Metric | None = None,
+        name: str = "",
+        check_manifold: bool = True,
+    ) -> TetMesh:
+        """Validate and orient a mesh given as arrays.
+
+        Raises :class:`MeshError` naming the offending simplices for: bad shapes or indices,
+        non-finite coordinates, tets with a repeated vertex, degenerate (zero-volume) tets,
+        duplicate tets, triangles in more than two tets, and edges or vertices whose link is not
+        a disk or a sphere. Unused vertices are dropped; inverted tets are reoriented.
+        """
+        points = np.asarray(points, dtype=np.float64)
+        tets = np.asarray(tets)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise MeshError(f"points must have shape (n, 3), got {points.shape}")
+        if tets.ndim != 2 or tets.shape[1] != 4:
+            raise MeshError(f"tets must have shape (m, 4), got {tets.shape}; is this a tet mesh?")
+        if tets.shape[0] == 0:
+            raise MeshError("the mesh has no tetrahedra: mesh the volume (not only its surface)")
+        if not np.issubdtype(tets.dtype, np.integer):
+            raise MeshError("tets must be integer vertex indices")
+        tets = tets.astype(np.int64)
+        if tets.min() < 0 or tets.max() >= len(points):
+            bad = np.flatnonzero((tets < 0).any(1) | (tets >= len(points)).any(1))
+            raise MeshError(f"vertex index out of range in {_name_some(bad, 'tets')}")
+        if corner_coords is not None:
+            corner_coords = np.asarray(corner_coords, dtype=np.float64)
+            if corner_coords.shape != (len(tets), 4, 3):
+                raise MeshError(
+                    f"corner_coords must have shape (m, 4, 3) = {(len(tets), 4, 3)}, "
+                    f"got {corner_coords.shape}"
+                )
+        corners = points[tets] if corner_coords is None else corner_coords
+        if not np.isfinite(corners).all():
+            raise MeshError("coordinates contain NaN or infinity")
+
+        st = np.sort(tets, axis=1)
+        rep = np.flatnonzero((st[:, 1:] == st[:, :-1]).any(1))
+        if rep.size:
+            raise MeshError(
+                f"{_name_some(rep, 'tets')} repeat a vertex id; for a glued manifold refine "
+                "the fundamental domain so that vertex ids form a simplicial complex"
+            )
+        vol = signed_volumes(corners)
+        ext = corners.reshape(-1, 3)
+        scale = float(np.max(ext.max(0) - ext.min(0))) or 1.0
+        tiny = np.abs(vol) <= 1e-12 * scale**3
+        if tiny.any():
+            raise MeshError(
+                f"{_name_some(np.flatnonzero(tiny), 'tets')} are degenerate (zero volume); "
+                "remesh or remove slivers"
+            )
+        inv = vol < 0
+        if inv.any():
+            tets = tets.copy()
+            tets[inv] = tets[inv][:, [0, 1, 3, 2]]
+            if corner_coords is not None:
+                corner_coords = corner_coords.copy()
+                corner_coords[inv] = corner_coords[inv][:, [0, 1, 3, 2]]
+            st = np.sort(tets, axis=1)
+        _, inv_u = _unique_rows(st, len(points))
+        counts = np.bincount(inv_u)
+        if (counts > 1).any():
+            dup = np.flatnonzero(counts[inv_u] > 1)
+            raise MeshError(f"{_name_some(dup, 'tets')} duplicate other tets (same 4 vertices)")
+
+        used = np.zeros(len(points), dtype=bool)
+        used[tets.ravel()] = True
+        if not used.all():
+            remap = np.cumsum(used) - 1
+            tets = remap[tets]
+            points = points[used]
+        mesh = cls(points=points, tets=tets, corner_coords=corner_coords,
+                   metric=metric or EUCLIDEAN, name=name)
+        if check_manifold:
+            mesh.check_manifold()
+        return mesh
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def n_vertices(self) -> int:
+        return int(self.points.shape[0])
+
+    @property
+    def n_tets(self) -> int:
+        return int(self.tets.shape[0])
+
+    @property
+    def glued(self) -> bool:
+        """True when geometry is given per tet corner (a manifold made by gluing)."""
+        return self.corner_coords is not None
+
+    @cached_property
+    def corners(self) -> np.ndarray:
+        """(m,4,3) model coordinates of each tet's corners."""
+        return self.points[self.tets] if self.corner_coords is None else self.corner_coords
+
+    @cached_property
+    def euclidean_volumes(self) -> np.ndarray:
+        """(m,) positive Euclidean volumes in model coordinates."""
+        return signed_volumes(self.corners)
+
+    # ------------------------------------------------------------------ incidence
+    @cached_property
+    def _triangles(self) -> tuple[np.ndarray, np.ndarray]:
+        loc = np.sort(self.tets[:, LOCAL_FACES], axis=2).reshape(-1, 3)
+        uniq, inv = _unique_rows(loc, self.n_vertices)
+        return uniq, inv.reshape(-1, 4)
+
+    @property
+    def triangles(self) -> np.ndarray:
+        """(nt,3) sorted vertex ids of every triangle."""
+        return self._triangles[0]
+
+    @property
+    def tet_triangles(self) -> np.ndarray:
+        """(m,4) triangle id of local face i (opposite local vertex i)."""
+        return self._triangles[1]
+
+    @cached_property
+    def triangle_tets(self) -> np.ndarray:
+        """(nt,2) the tets on each triangle, (lower, higher); higher = -1 on the boundary."""
+        nt = len(self.triangles)
+        tt = self.tet_triangles.ravel()
+        owner = np.repeat(np.arange(self.n_tets), 4)
+        counts = np.bincount(tt, minlength=nt)
+        if counts.max() > 2:
+            bad = np.flatnonzero(counts > 2)
+            raise MeshError(
+                f"non-manifold: {_name_some(bad, 'triangles')} lie in more than two tets "
+                f"(e.g. vertices {self.triangles[bad[0]].tolist()})"
+            )
+        order = np.lexsort((owner, tt))
+        tt_s, own_s = tt[order], owner[order]
+        out = np.full((nt, 2), -1, dtype=np.int64)
+        start = np.searchsorted(tt_s, np.arange(nt))
+        out[:, 0] = own_s[start]
+        two = counts == 2
+        out[two, 1] = own_s[start[two] + 1]
+        return out
+
+    @cached_property
+    def tet_face_local(self) -> np.ndarray:
+        """(m,4) for local face i of tet t, the local face index of the same triangle in the
+        neighbouring tet across it (-1 on the boundary)."""
+        nb = self.tet_neighbors
+        out = np.full((self.n_tets, 4), -1, dtype=np.int64)
+        t, i = np.nonzero(nb >= 0)
+        tri = self.tet_triangles[t, i]
+        nbt = nb[t, i]
+        match = self.tet_triangles[nbt] == tri[:, None]
+        out[t, i] = np.argmax(match, axis=1)
+        return out
+
+    @cached_property
+    def tet_neighbors(self) -> np.ndarray:
+        """(m,4) the tet across local face i, or -1 on the boundary."""
+        tt = self.triangle_tets[self.tet_triangles]  # (m,4,2)
+        me = np.arange(self.n_tets)[:, None]
+        return np.where(tt[:, :, 0] == me, tt[:, :, 1], tt[:, :, 0])
+
+    @property
+    def interior_triangles(self) -> np.ndarray:
+        """(nt,) bool mask of triangles shared by two tets."""
+        return self.triangle_tets[:, 1] >= 0
+
+    @cached_property
+    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+        loc = np.sort(self.tets[:, LOCAL_EDGES], axis=2).reshape(-1, 2)
+        uniq, inv = _unique_rows(loc, self.n_vertices)
+        return uniq, inv.reshape(-1, 6)
+
+    @property
+    def edges(self) -> np.ndarray:
+        """(ne,2) sorted vertex ids of every edge."""
+        return self._edges[0]
+
+    @property
+    def tet_edges(self) -> np.ndarray:
+        """(m,6) edge id of each local edge (LOCAL_EDGES order)."""
+        return self._edges[1]
+
+    @cached_property
+    def triangle_edges(self) -> np.ndarray:
+        """(nt,3) edge ids of triangle (a,b,c): edges (b,c), (a,c), (a,b) (opposite a, b, c)."""
+        t = self.triangles
+        keys = np.stack([t[:, [1, 2]], t[:, [0, 2]], t[:, [0, 1]]], axis=1).reshape(-1, 2)
+        return _edge_lookup(self.edges, keys, self.n_vertices).reshape(-1, 3)
+
+    @cached_property
+    def boundary_triangles(self) -> np.ndarray:
+        """(nb,) ids of boundary triangles."""
+        return np.flatnonzero(self.triangle_tets[:, 1] < 0)
+
+    @cached_property
+    def boundary_faces(self) -> np.ndarray:
+        """(nb,3) boundary triangles as vertex ids, oriented with outward normals."""
+        t, i = np.nonzero(self.tet_neighbors < 0)
+        f = self.tets[t][np.arange(len(t))[:, None], LOCAL_FACES[i]]
+        # face opposite vertex i of a positive tet: (1,2,3) is outward iff i is odd
+        flip = (i % 2) == 1
+        f[flip] = f[flip][:, [0, 2, 1]]
+        return f
+
+    @cached_property
+    def boundary_edge_mask(self) -> np.ndarray:
+        """(ne,) True for edges of boundary triangles."""
+        m = np.zeros(len(self.edges), dtype=bool)
+        m[self.triangle_edges[self.boundary_triangles].ravel()] = True
+        return m
+
+    @cached_property
+    def boundary_vertex_mask(self) -> np.ndarray:
+        """(n,) True for vertices on the boundary."""
+        m = np.zeros(self.n_vertices, dtype=bool)
+        m[self.triangles[self.boundary_triangles].ravel()] = True
+        return m
+
+    @property
+    def closed(self) -> bool:
+        return self.boundary_triangles.size == 0
+
+    @cached_property
+    def boundary_component_labels(self) -> np.ndarray:
+        """(nb,) component label of each boundary triangle (in boundary_triangles order)."""
+        bt = self.boundary_triangles
+        if bt.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        be = self.triangle_edges[bt]  # (nb,3)
+        rows = np.repeat(np.arange(bt.size), 3)
+        g = coo_matrix((np.ones(rows.size), (rows, be.ravel())),
+                       shape=(bt.size, len(self.edges))).tocsr()
+        adj = g @ g.T
+        _, lab = connected_components(adj, directed=False)
+        return lab
+
+    @property
+    def n_boundary_components(self) -> int:
+        lab = self.boundary_component_labels
+        return int(lab.max() + 1) if lab.size else 0
+
+    @cached_property
+    def tet_component_labels(self) -> np.ndarray:
+        """(m,) connected-component label of each tet (through shared triangles)."""
+        tt = self.triangle_tets[self.interior_triangles]
+        g = coo_matrix((np.ones(len(tt)), (tt[:, 0], tt[:, 1])),
+                       shape=(self.n_tets, self.n_tets))
+        _, lab = connected_components(g, directed=False)
+        return lab
+
+    @property
+    def n_components(self) -> int:
+        return int(self.tet_component_labels.max() + 1)
+
+    # ------------------------------------------------------------------ validation
+    def check_manifold(self) -> None:
+        """Raise :class:`MeshError` unless every edge and vertex link is a disk or sphere.
+
+        Edge star: the tets around an edge, linked through the triangles containing it, must be
+        one cycle (interior edge) or one path ending on two boundary triangles.
+        Vertex star: the tets around a vertex must be connected through triangles containing it,
+        and the link's Euler characteristic V - E + T must be 2 (interior) or 1 (boundary).
+        """
+        _ = self.triangle_tets  # raises on triangles in > 2 tets
+        nE, nV, m = len(self.edges), self.n_vertices, self.n_tets
+        # --- edges
+        node_edge = self.tet_edges.ravel()  # node k = 6*t + j
+        a, b, ek = self.star_links("edge")
+        n_comp = _components_per_group(6 * m, a, b, node_edge, nE)
+        tri_bd = ~self.interior_triangles
+        bd_per_edge = np.bincount(self.triangle_edges[tri_bd].ravel(), minlength=nE)
+        bad = np.flatnonzero((n_comp != 1) | ((bd_per_edge != 0) & (bd_per_edge != 2)))
+        if bad.size:
+            e = self.edges[bad[0]].tolist()
+            raise MeshError(
+                f"non-manifold {_name_some(bad, 'edges')} (e.g. edge {e}): the tets around "
+                "them do not form a single fan; repair the surface or remesh"
+            )
+        # --- vertices
+        node_vert = self.tets.ravel()
+        a, b, _ = self.star_links("vertex")
+        n_comp = _components_per_group(4 * m, a, b, node_vert, nV)
+        T = np.bincount(node_vert, minlength=nV)
+        E = np.bincount(self.triangles.ravel(), minlength=nV)
+        V = np.bincount(self.edges.ravel(), minlength=nV)
+        chi = V - E + T
+        expect = np.where(self.boundary_vertex_mask, 1, 2)
+        bad = np.flatnonzero((n_comp != 1) | (chi != expect))
+        if bad.size:
+            raise MeshError(
+                f"non-manifold {_name_some(bad, 'vertices')} (e.g. at {self.points[bad[0]]}): "
+                "their neighbourhood is not a ball or half-ball (pinched vertex); repair the "
+                "surface or remesh"
+            )
+
+    def star_links(self, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Adjacency inside the stars of all vertices (``kind='vertex'``) or edges ('edge').
+
+        Star nodes are (tet, local simplex) pairs numbered ``4*t + i`` (vertices) or ``6*t + j``
+        (edges). Two nodes of the same simplex are linked when their tets share an interior
+        triangle containing the simplex. Returns ``(a, b, tri)``: node in the lower tet, node in
+        the higher tet, and the triangle id; the dual edge runs from ``a`` to ``b``.
+        """
+        nbr = self.tet_neighbors
+        t_all, i_all = np.nonzero(nbr > np.arange(self.n_tets)[:, None])
+        nb = nbr[t_all, i_all]
+        tri = self.tet_triangles[t_all, i_all]
+        if kind == "vertex":
+            # the 3 local vertices of face i in t, matched to positions in nb by vertex id
+            lv = LOCAL_FACES[i_all]  # (k,3)
+            vid = self.tets[t_all[:, None], lv]
+            pos_nb = np.argmax(self.tets[nb][:, None, :] == vid[:, :, None], axis=2)
+            a = (4 * t_all[:, None] + lv).ravel()
+            b = (4 * nb[:, None] + pos_nb).ravel()
+            return a, b, np.repeat(tri, 3)
+        if kind == "edge":
+            le = FACE_EDGES[i_all]  # (k,3) local edges of face i in t
+            eid = self.tet_edges[t_all[:, None], le]
+            pos_nb = np.argmax(self.tet_edges[nb][:, None, :] == eid[:, :, None], axis=2)
+            a = (6 * t_all[:, None] + le).ravel()
+            b = (6 * nb[:, None] + pos_nb).ravel()
+            return a, b, np.repeat(tri, 3)
+        raise ValueError(f"kind must be 'vertex' or 'edge', not {kind!r}")
+
+    # ------------------------------------------------------------------ reporting
+    def summary(self) -> dict:
+        """Counts for reports: tets, vertices, edges, triangles, boundary, components."""
+        return {
+            "tets": self.n_tets,
+            "vertices": self.n_vertices,
+            "edges": int(len(self.edges)),
+            "triangles": int(len(self.triangles)),
+            "boundary_triangles": int(self.boundary_triangles.size),
+            "boundary_components": self.n_boundary_components,
+            "closed": bool(self.closed),
+            "components": self.n_components,
+            "glued": self.glued,
+            "metric": self.metric.name,
+        }
+
+
+def _edge_lookup(edges: np.ndarray, keys: np.ndarray, n: int) -> np.ndarray:
+    """Ids of sorted vertex pairs ``keys`` in the sorted edge list ``edges``."""
+    code = edges[:, 0] * n + edges[:, 1]
+    k = np.sort(keys, axis=1)
+    q = k[:, 0] * n + k[:, 1]
+    idx = np.searchsorted(code, q)
+    if not np.array_equal(code[np.minimum(idx, len(code) - 1)], q):
+        raise MeshError("internal: edge lookup failed (inconsistent incidence)")
+    return idx
+
+
+def _components_per_group(n_nodes: int, a: np.ndarray, b: np.ndarray,
+                          group_of_node: np.ndarray, n_groups: int) -> np.ndarray:
+    """Number of connected components of the link graph inside each group (star)."""
+    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes))
+    n_lab, lab = connected_components(g, directed=False)
+    comp_group = np.empty(n_lab, dtype=np.int64)
+    comp_group[lab] = group_of_node  # links stay inside a star: one group per component
+    return np.bincount(comp_group, minlength=n_groups)
+
+
+# ---------------------------------------------------------------------- files
+def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
+    """Read a tet mesh: ``.npz`` (``points``, ``tets``, optional ``corner_coords``, ``metric``,
+    ``metric_params``) or any volume format meshio reads (``.vtu``, ``.msh``, ``.mesh``, ...)."""
+    from .metric import metric_from_spec
+
+    path = Path(path)
+    if not path.exists():
+        raise MeshError(f"mesh file not found: {path}")
+    name = path.stem
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as z:
+            if "points" not in z or "tets" not in z:
+                raise MeshError(f"{path}: an .npz mesh needs arrays 'points' (n,3) and 'tets' (m,4)")
+            cc = z["corner_coords"] if "corner_coords" in z else None
+            metric = None
+            if "metric" in z:
+                params = z["metric_params"].tolist() if "metric_params" in z else []
+                metric = metric_from_spec(str(z["metric"]), params)
+            return TetMesh.from_arrays(z["points"], z["tets"], corner_coords=cc, metric=metric,
+                                       name=name, check_manifold=check_manifold)
+    try:
+        import meshio
+    except ImportError as exc:  # pragma: no cover - meshio is a pinned dependency
+        raise MeshError("reading this format needs meshio: pip install meshio") from exc
+    try:
+        m = meshio.read(path)
+    except Exception as exc:  # meshio raises many types for unreadable files
+        raise MeshError(f"{path}: cannot read this mesh file ({exc})") from exc
+    blocks = [c.data for c in m.cells if c.type == "tetra"]
+    if not blocks:
+        kinds = sorted({c.type for c in m.cells}) or ["none"]
+        raise MeshError(
+            f"{path}: no tetrahedra in this file (cells: {', '.join(kinds)}); "
+            "mesh the volume first, e.g. with `flatbundle mesh`"
+        )
+    return TetMesh.from_arrays(m.points[:, :3], np.concatenate(blocks), name=name,
+                               check_manifold=check_manifold)
+
+
+def save_mesh(mesh: TetMesh, path: str | Path) -> Path:
+    """Write ``.npz`` (lossless, keeps gluing and metric) or a meshio format (embedded only)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix == ".npz":
+        data = {"points": mesh.points, "tets": mesh.tets,
+                "metric": np.array(mesh.metric.name),
+                "metric_params": np.asarray(mesh.metric.params, dtype=np.float64)}
+        if mesh.corner_coords is not None:
+            data["corner_coords"] = mesh.corner_coords
+        np.savez_compressed(path, **data)
+        return path
+    if mesh.glued:
+        raise MeshError(f"{path.suffix} cannot store a glued manifold; save it as .npz")
+    import meshio
+
+    meshio.write(path, meshio.Mesh(mesh.points, [("tetra", mesh.tets)]))
+    return path

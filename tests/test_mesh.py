@@ -1,0 +1,114 @@
+"""Mesh stage: validation errors, orientation, incidence and file round trips."""
+
+import numpy as np
+import pytest
+
+from flatbundle.core.mesh import MeshError, TetMesh, load_mesh, save_mesh, signed_volumes
+from flatbundle.core.structured import box_mesh, torus3_mesh
+
+P = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, -1],
+              [1, 1, 1], [2, 2, 2], [3, 2, 2], [2, 3, 2], [2, 2, 3]], float)
+
+
+def test_single_tet_incidence():
+    m = TetMesh.from_arrays(P[:4], [[0, 1, 2, 3]])
+    assert (m.n_tets, len(m.triangles), len(m.edges), m.n_vertices) == (1, 4, 6, 4)
+    assert m.n_boundary_components == 1 and not m.closed
+    # outward normals: boundary faces enclose the tet with positive volume
+    f = m.points[m.boundary_faces]
+    vol = np.einsum("ij,ij->i", f[:, 0], np.cross(f[:, 1], f[:, 2])).sum() / 6
+    assert vol == pytest.approx(1 / 6)
+
+
+def test_inverted_tets_are_reoriented():
+    m = TetMesh.from_arrays(P[:4], [[0, 2, 1, 3]])
+    assert signed_volumes(m.corners)[0] > 0
+
+
+@pytest.mark.parametrize(
+    "tets, match",
+    [
+        ([[0, 1, 2, 2]], "repeat a vertex"),
+        ([[0, 1, 2, 3], [3, 2, 1, 0]], "duplicate"),
+        ([[0, 1, 2, 3], [0, 1, 2, 4], [0, 1, 2, 5]], "more than two tets"),
+        ([[0, 1, 2, 3], [0, 1, 5, 9]], "non-manifold .*edges"),
+        ([[0, 1, 2, 3], [0, 6, 7, 8]], "non-manifold .*vertices"),
+        ([[0, 1, 2, 10]], "out of range"),
+        (np.zeros((0, 4), int), "no tetrahedra"),
+    ],
+)
+def test_bad_inputs_name_the_problem(tets, match):
+    with pytest.raises(MeshError, match=match):
+        TetMesh.from_arrays(P, np.asarray(tets, dtype=np.int64).reshape(-1, 4))
+
+
+def test_degenerate_tet_is_named():
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float)
+    with pytest.raises(MeshError, match="tets 0 are degenerate"):
+        TetMesh.from_arrays(pts, [[0, 1, 2, 3]])
+
+
+def test_nan_and_shape_errors():
+    with pytest.raises(MeshError, match="NaN"):
+        TetMesh.from_arrays(np.full((4, 3), np.nan), [[0, 1, 2, 3]])
+    with pytest.raises(MeshError, match=r"shape \(m, 4\)"):
+        TetMesh.from_arrays(P, [[0, 1, 2]])
+
+
+def test_disconnected_pieces_are_reported():
+    m = TetMesh.from_arrays(P, [[0, 1, 2, 3], [6, 7, 8, 9]])
+    assert m.n_components == 2 and m.n_boundary_components == 2
+    assert m.n_vertices == 8  # unused vertices dropped
+
+
+def test_box_counts_and_euler_characteristic():
+    n = 4
+    m = box_mesh(n)
+    chi = m.n_vertices - len(m.edges) + len(m.triangles) - m.n_tets
+    assert chi == 1  # a ball
+    assert m.boundary_triangles.size == 6 * 2 * n * n
+    assert m.euclidean_volumes.sum() == pytest.approx(1.0)
+    assert m.n_boundary_components == 1
+
+
+def test_torus3_is_closed_glued_with_chi_zero():
+    m = torus3_mesh(3)
+    assert m.closed and m.glued and m.n_vertices == 27
+    chi = m.n_vertices - len(m.edges) + len(m.triangles) - m.n_tets
+    assert chi == 0
+    assert m.euclidean_volumes.sum() == pytest.approx(1.0)
+
+
+def test_box_minus_cube_has_two_boundary_components():
+    m = box_mesh(3)
+    c = m.corners.mean(1)
+    keep = np.any(np.abs(c - 0.5) > 1 / 6, axis=1)
+    hollow = TetMesh.from_arrays(m.points, m.tets[keep])
+    assert hollow.n_boundary_components == 2
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".vtu", ".msh"])
+def test_file_round_trip(tmp_path, suffix):
+    m = box_mesh(2)
+    path = save_mesh(m, tmp_path / f"m{suffix}")
+    back = load_mesh(path)
+    assert back.n_tets == m.n_tets
+    assert np.allclose(np.sort(back.euclidean_volumes), np.sort(m.euclidean_volumes))
+
+
+def test_glued_round_trip_keeps_corners(tmp_path):
+    m = torus3_mesh(3)
+    back = load_mesh(save_mesh(m, tmp_path / "t.npz"))
+    assert back.glued and np.allclose(back.corners, m.corners)
+    with pytest.raises(MeshError, match="save it as .npz"):
+        save_mesh(m, tmp_path / "t.vtu")
+
+
+def test_missing_and_surface_only_files(tmp_path):
+    with pytest.raises(MeshError, match="not found"):
+        load_mesh(tmp_path / "nope.vtu")
+    import meshio
+
+    meshio.write(tmp_path / "s.vtu", meshio.Mesh(P[:3], [("triangle", np.array([[0, 1, 2]]))]))
+    with pytest.raises(MeshError, match="no tetrahedra"):
+        load_mesh(tmp_path / "s.vtu")
