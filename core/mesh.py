@@ -467,7 +467,9 @@ def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
     if path.suffix == ".npz":
         with np.load(path, allow_pickle=False) as z:
             if "points" not in z or "tets" not in z:
-                raise MeshError(f"{path}: an .npz mesh needs arrays 'points' (n,3) and 'tets' (m,4)")
+                raise MeshError(
+                    f"{path}: an .npz mesh needs arrays 'points' (n,3) and 'tets' (m,4)"
+                )
             cc = z["corner_coords"] if "corner_coords" in z else None
             metric = None
             if "metric" in z:

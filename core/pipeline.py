@@ -1,0 +1,207 @@
+"""The paper's algorithm (§9) end to end, with progress, cancel and caching.
+
+Stage 1 topology → stage 2 ω from a class → stage 3 ψ → stage 4 spectrum → stage 5 zero set.
+:class:`Pipeline` keeps what a change of settings does not invalidate: the topology survives a
+new class choice, the spectrum survives a new eigen index.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2_phase
+from .mesh import TetMesh
+
+Progress = Callable[[str, float], None]
+CancelCheck = Callable[[], bool]
+
+
+class Cancelled(RuntimeError):
+    """The run was cancelled by the user; nothing was produced."""
+
+
+@dataclass
+class PipelineResult:
+    """Everything one run produced; :meth:`report` is the JSON-able summary."""
+
+    mesh: TetMesh
+    topology: Any
+    holonomy: list[int]
+    bundle: Bundle
+    spectrum: Any
+    eigen: int
+    surface: Any = None
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def eigenvalues(self) -> np.ndarray:
+        return self.spectrum.eigenvalues
+
+    def report(self) -> dict:
+        rep = {
+            "mesh": self.mesh.summary(),
+            "topology": topology_summary(self.mesh, self.topology),
+            "holonomy": list(self.holonomy),
+            "order": int(self.spectrum.order),
+            "dofs": int(self.spectrum.dofs),
+            "eigenvalues": [float(v) for v in self.spectrum.eigenvalues],
+            "eigen": int(self.eigen),
+            "timings": {k: round(v, 4) for k, v in self.timings.items()},
+        }
+        if self.surface is not None:
+            rep["surface"] = self.surface.topology()
+        return rep
+
+
+def topology_summary(mesh: TetMesh, topo: Any) -> dict:
+    """The ``flatbundle info --json`` contract keys (plus a few more)."""
+    b = [int(x) for x in topo.betti]
+    return {
+        "tets": mesh.n_tets,
+        "vertices": mesh.n_vertices,
+        "boundary_components": mesh.n_boundary_components,
+        "closed": bool(mesh.closed),
+        "orientable": bool(topo.orientable),
+        "betti": b,
+        "h1": {"rank": int(topo.h1_rank), "torsion": [int(t) for t in topo.h1_torsion]},
+        "z2_generators": int(topo.n_z2),
+        "real_line_bundles": 2 ** int(topo.n_z2),
+        "components": mesh.n_components,
+        "metric": mesh.metric.name,
+    }
+
+
+def _noop_progress(stage: str, fraction: float) -> None:
+    return None
+
+
+class Pipeline:
+    """Runs the stages on one mesh and caches their results between runs."""
+
+    def __init__(self, mesh: TetMesh, progress: Progress | None = None,
+                 cancel: CancelCheck | None = None) -> None:
+        self.mesh = mesh
+        self.progress = progress or _noop_progress
+        self.cancel = cancel or (lambda: False)
+        self._topology = None
+        self._bundles: dict[tuple[int, ...], Bundle] = {}
+        self._spectra: dict[tuple, Any] = {}
+        self.timings: dict[str, float] = {}
+
+    def _check(self) -> None:
+        if self.cancel():
+            raise Cancelled("cancelled")
+
+    def _timed(self, name: str, fn: Callable[[], Any]) -> Any:
+        t0 = time.perf_counter()
+        out = fn()
+        self.timings[name] = time.perf_counter() - t0
+        return out
+
+    @property
+    def topology(self) -> Any:
+        """Stage 1: H_1(M;Z), Betti numbers, Z2 cocycles (computed once)."""
+        if self._topology is None:
+            from .topology import compute_topology
+
+            self._check()
+            self.progress("topology", 0.0)
+            self._topology = self._timed("topology", lambda: compute_topology(self.mesh))
+        return self._topology
+
+    def resolve_holonomy(self, holonomy: list[int] | None) -> list[int]:
+        """Default: a sign flip around every Z2 generator (CLI contract)."""
+        n = int(self.topology.n_z2)
+        if holonomy is None:
+            return [1] * n
+        h = [int(x) for x in holonomy]
+        if len(h) != n:
+            if n == 0:
+                raise BundleError(
+                    "this manifold has H^1(M;Z2) = 0: there is no nontrivial real line bundle "
+                    "(only the trivial one, use no --holonomy)"
+                )
+            raise BundleError(
+                f"--holonomy needs {n} entries (one per Z2 generator), got {len(h)}"
+            )
+        if any(x not in (0, 1) for x in h):
+            raise BundleError("holonomy entries must be 0 (no flip) or 1 (sign flip)")
+        return h
+
+    def bundle(self, holonomy: list[int] | None) -> Bundle:
+        """Stages 2-3: ω = (-1)^{Σ h_i γ_i} and its transition values ψ."""
+        h = tuple(self.resolve_holonomy(holonomy))
+        if h not in self._bundles:
+            self._check()
+            self.progress("bundle", 0.0)
+            if not any(h):
+                b = trivial_bundle(self.mesh)
+            else:
+                phase = z2_phase(self.topology.z2_cocycles, list(h))
+                b = self._timed("bundle", lambda: make_bundle(self.mesh, phase))
+            self._bundles[h] = b
+        return self._bundles[h]
+
+    def spectrum(self, holonomy: list[int] | None, order: int = 1, k: int = 10) -> Any:
+        """Stage 4: the lowest k eigenpairs of the bundle Laplacian (P1 or P2)."""
+        from .spectrum import compute_spectrum
+
+        h = tuple(self.resolve_holonomy(holonomy))
+        key = (h, int(order), int(k))
+        if key not in self._spectra:
+            b = self.bundle(list(h))
+            self._check()
+            self.progress("spectrum", 0.0)
+            self._spectra[key] = self._timed(
+                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k)
+            )
+        return self._spectra[key]
+
+    def surface(self, holonomy: list[int] | None, order: int = 1, k: int = 10,
+                eigen: int = 0) -> Any:
+        """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations."""
+        from .zeroset import zero_surface
+
+        spec = self.spectrum(holonomy, order, k)
+        if not 0 <= eigen < len(spec.eigenvalues):
+            raise ValueError(
+                f"eigen index {eigen} is out of range: {len(spec.eigenvalues)} eigenpairs "
+                "were computed (raise --k)"
+            )
+        b = self.bundle(holonomy)
+        vec = np.asarray(spec.eigenvectors[:, eigen])
+        if np.iscomplexobj(vec):
+            vec = vec.real
+        if b.trivial and eigen == 0 and spec.eigenvalues[0] < 1e-8 * max(
+                1.0, abs(float(spec.eigenvalues[-1]))):
+            raise ValueError(
+                "the first eigenfunction of the trivial bundle is constant and has no zero set: "
+                "choose a nontrivial class (--holonomy) or a higher --eigen"
+            )
+        self._check()
+        self.progress("surface", 0.0)
+        return self._timed("surface", lambda: zero_surface(self.mesh, vec, b.psi(order),
+                                                           order=order))
+
+    def run(self, holonomy: list[int] | None = None, order: int = 1, k: int = 10,
+            eigen: int = 0, with_surface: bool = True) -> PipelineResult:
+        h = self.resolve_holonomy(holonomy)
+        spec = self.spectrum(h, order, k)
+        surf = self.surface(h, order, k, eigen) if with_surface else None
+        self.progress("done", 1.0)
+        return PipelineResult(mesh=self.mesh, topology=self.topology, holonomy=h,
+                              bundle=self.bundle(h), spectrum=spec, eigen=eigen, surface=surf,
+                              timings=dict(self.timings))
+
+
+def run_pipeline(mesh: TetMesh, holonomy: list[int] | None = None, order: int = 1,
+                 k: int = 10, eigen: int = 0, progress: Progress | None = None,
+                 cancel: CancelCheck | None = None, with_surface: bool = True
+                 ) -> PipelineResult:
+    """Topology, bundle, spectrum and zero surface of one class on one mesh."""
+    return Pipeline(mesh, progress, cancel).run(holonomy, order, k, eigen, with_surface)
