@@ -63,3 +63,29 @@ def torus3_mesh(n: int | tuple[int, int, int] = 6,
     h = s3 / dims
     grid = np.stack(np.meshgrid(*[np.arange(k) for k in dims], indexing="ij"), -1).reshape(-1, 3)
     return TetMesh.from_arrays(grid * h, vid, corner_coords=corners * h, name="torus3")
+
+
+def carve_cells(mesh: TetMesh, n: int | tuple[int, int, int], remove: np.ndarray,
+                size: float | tuple[float, float, float] = 1.0) -> TetMesh:
+    """Remove the grid cubes ``remove`` ((k,3) integer cell indices) from a :func:`box_mesh`
+    or :func:`torus3_mesh` made with the same ``n`` and ``size``; e.g. a ring of cubes gives a
+    box minus a solid torus, with exact, deterministic geometry for tests."""
+    n3 = np.array((n, n, n) if isinstance(n, int) else n)
+    s3 = np.broadcast_to(np.asarray(size, dtype=np.float64), (3,))
+    cell = np.floor(mesh.corners.mean(1) / (s3 / n3)).astype(np.int64)
+    code = lambda c: (c[:, 0] * n3[1] + c[:, 1]) * n3[2] + c[:, 2]  # noqa: E731
+    keep = ~np.isin(code(cell), code(np.asarray(remove, dtype=np.int64).reshape(-1, 3)))
+    cc = None if mesh.corner_coords is None else mesh.corner_coords[keep]
+    return TetMesh.from_arrays(mesh.points, mesh.tets[keep], corner_coords=cc,
+                               metric=mesh.metric, name=mesh.name + "-carved")
+
+
+def square_ring_cells(lo: int, hi: int, layer: int, axis: int = 2) -> np.ndarray:
+    """Cells on the boundary of the square [lo, hi]² in grid layer ``layer`` normal to
+    ``axis``: removed from a box they leave a box minus a (square) solid torus."""
+    a, b = np.meshgrid(np.arange(lo, hi + 1), np.arange(lo, hi + 1), indexing="ij")
+    on = (a == lo) | (a == hi) | (b == lo) | (b == hi)
+    a, b = a[on], b[on]
+    cols = [a, b]
+    cols.insert(axis, np.full_like(a, layer))
+    return np.stack(cols, 1)

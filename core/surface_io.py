@@ -1,0 +1,100 @@
+"""Triangle surface files: binary little-endian PLY (float32 vertices, int32 faces) and OBJ.
+
+Vertices are written as given (model coordinates); faces are 0-based in PLY, 1-based in OBJ.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["read_surface", "write_obj", "write_ply", "write_surface"]
+
+_FACE = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
+
+
+def _check(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
+    if F.size and (F.min() < 0 or F.max() >= len(V)):
+        raise ValueError("face index out of range")
+    if F.size and F.max() >= 2**31:
+        raise ValueError("too many vertices for int32 face indices")
+    return V, F
+
+
+def write_ply(path: str | Path, V: np.ndarray, F: np.ndarray) -> Path:
+    """Write a binary little-endian PLY: float32 x,y,z and `list uchar int vertex_indices`."""
+    V, F = _check(V, F)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment flatbundle zero surface\n"
+        f"element vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    faces = np.empty(len(F), dtype=_FACE)
+    faces["n"] = 3
+    faces["v"] = F
+    with open(path, "wb") as fh:
+        fh.write(header.encode("ascii"))
+        fh.write(V.astype("<f4").tobytes())
+        fh.write(faces.tobytes())
+    return path
+
+
+def write_obj(path: str | Path, V: np.ndarray, F: np.ndarray) -> Path:
+    """Write a Wavefront OBJ (``v x y z`` lines, then ``f a b c`` with 1-based indices)."""
+    V, F = _check(V, F)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    buf.write("# flatbundle zero surface\n")
+    if len(V):
+        np.savetxt(buf, V, fmt="v %.9g %.9g %.9g")
+    if len(F):
+        np.savetxt(buf, F + 1, fmt="f %d %d %d")
+    path.write_text(buf.getvalue())
+    return path
+
+
+def write_surface(path: str | Path, surface: Any) -> Path:
+    """Write ``surface.vertices`` / ``surface.triangles`` as .ply or .obj (by suffix)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
+        return write_ply(path, surface.vertices, surface.triangles)
+    if suffix == ".obj":
+        return write_obj(path, surface.vertices, surface.triangles)
+    raise ValueError(f"unsupported surface format {path.suffix!r}: use .ply or .obj")
+
+
+def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read back a triangle surface written by :func:`write_ply` or :func:`write_obj`."""
+    path = Path(path)
+    if path.suffix.lower() == ".obj":
+        V, F = [], []
+        for line in path.read_text().splitlines():
+            parts = line.split()
+            if not parts:
+                continue
+            if parts[0] == "v":
+                V.append([float(x) for x in parts[1:4]])
+            elif parts[0] == "f":
+                F.append([int(x.split("/")[0]) - 1 for x in parts[1:4]])
+        return np.array(V, dtype=np.float64).reshape(-1, 3), np.array(F, np.int64).reshape(-1, 3)
+    data = path.read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii").splitlines()
+    if "format binary_little_endian 1.0" not in header:
+        raise ValueError(f"{path}: only binary little-endian PLY is supported")
+    counts = {ln.split()[1]: int(ln.split()[2]) for ln in header if ln.startswith("element")}
+    nv, nf = counts.get("vertex", 0), counts.get("face", 0)
+    V = np.frombuffer(data, dtype="<f4", count=3 * nv, offset=end).reshape(-1, 3)
+    faces = np.frombuffer(data, dtype=_FACE, count=nf, offset=end + 12 * nv)
+    if nf and (faces["n"] != 3).any():
+        raise ValueError(f"{path}: only triangle faces are supported")
+    return V.astype(np.float64), faces["v"].astype(np.int64)

@@ -1,0 +1,504 @@
+"""Zero surfaces of real sections by marching tetrahedra in local trivializations (stage 5).
+
+A section of a real flat line bundle with global coefficients ``f^σ`` reads, in tet τ,
+``f_τ = Σ_σ ψ(U_τ,U_σ) f^σ φ_σ`` (paper §6-7). Its zero set is marched tet by tet on the
+*local* nodal values ``ψ_τσ f^σ``: with a sign flip the surface may be one-sided, or have
+boundary only on ∂M (paper §10, the non-orientable Seifert-like bands).
+
+* P1: one crossing per sign-changing tet edge. P2: each tet is split into its 8 sub-tets (4 corner
+  tets and the inner octahedron cut along its shortest diagonal) and the piecewise-linear
+  interpolant of the 10 nodal values is marched.
+* Welding: a crossing lies on a sub-edge whose endpoints are two global nodes (P1/P2 DOFs), and is
+  keyed by that unordered pair. The product ψ_τa ψ_τb is the same in every tet around the edge
+  (cocycle condition), so every tet finds the same sign change and the same parameter ``t``,
+  bit for bit, because ``t = v_lo / (v_lo - v_hi)`` is evaluated with the endpoints in global
+  order (a common sign flip of both values is exact in IEEE arithmetic).
+* Exact zeros: zero coefficients are replaced by +tiny *before* ψ is applied (a consistent
+  symbolic perturbation: the sign of a node in tet τ is ψ_τσ, the same pattern in every
+  trivialization). The welded surface is then the zero set of a generic perturbation of f, a
+  2-manifold by construction; its crossings at a zero node get ``t`` = 0 exactly.
+* Two surfaces come out:
+    - the **welded** (combinatorial) surface, vertices = crossing keys: all topology is computed
+      on it (χ, boundary loops, components, orientability, genus / crosscaps, watertightness);
+    - the **display** surface (``ZeroSurface.vertices`` / ``triangles``, written to files):
+      crossings at a zero node are merged into one vertex at the node, the zero-area triangles
+      this creates are dropped (counted in ``dropped_degenerate_triangles``), and on glued
+      manifolds a welded vertex gets one copy per distinct model position (a crossing on a
+      gluing face sits at two places of the fundamental domain), so every display triangle
+      carries the geometry of the tet it was cut from.
+* Orientation: inside a tet each triangle's normal points towards positive local values; then
+  each orientable component is reoriented coherently (from its lowest triangle) using the
+  orientation double cover.
+
+Areas are measured in ``mesh.metric`` (Euclidean: exact; otherwise the 3-edge-midpoint rule
+for ∫ sqrt(det g) over each flat triangle, g the metric pulled back to the triangle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .mesh import LOCAL_EDGES, TetMesh
+
+__all__ = ["ZeroSurface", "surface_topology", "zero_surface"]
+
+
+# ---------------------------------------------------------------------- lookup tables
+def _ref_nodes() -> np.ndarray:
+    """(10,3) P2 nodes of the positively oriented reference tet: 4 vertices, 6 midpoints."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=np.float64)
+    return np.vstack([v, 0.5 * (v[LOCAL_EDGES[:, 0]] + v[LOCAL_EDGES[:, 1]])])
+
+
+def _det(p: np.ndarray) -> float:
+    return float(np.linalg.det(p[1:] - p[0]))
+
+
+def _marching_tables() -> tuple[np.ndarray, np.ndarray]:
+    """Per sign code (bit i = local vertex i positive): TRI (16,3) local edges of the single
+    triangle (1/3 splits) and QUAD (16,4) local edges of the quad in cyclic order (2/2 splits),
+    -1 elsewhere. Orientation: normal towards the positive vertices of a positive tet (fixed
+    numerically on the reference tet; affine maps of positive tets preserve it)."""
+    ref = _ref_nodes()[:4]
+    eid = {(int(a), int(b)): j for j, (a, b) in enumerate(LOCAL_EDGES)}
+    tri = np.full((16, 3), -1, dtype=np.int64)
+    quad = np.full((16, 4), -1, dtype=np.int64)
+    for code in range(1, 15):
+        P = [i for i in range(4) if (code >> i) & 1]
+        N = [i for i in range(4) if not (code >> i) & 1]
+        if len(P) == 2:
+            (n1, n2), (p1, p2) = N, P
+            pairs = [(n1, p1), (n1, p2), (n2, p2), (n2, p1)]
+        else:
+            lone, others = (P[0], N) if len(P) == 1 else (N[0], P)
+            pairs = [(lone, o) for o in others]
+        edges = [eid[(min(a, b), max(a, b))] for a, b in pairs]
+        pts = np.array([0.5 * (ref[a] + ref[b]) for a, b in pairs])
+        normal = np.cross(pts[1] - pts[0], pts[2] - pts[0])
+        if np.dot(normal, ref[P].mean(0) - ref[N].mean(0)) < 0:
+            edges = edges[::-1]
+        (tri if len(edges) == 3 else quad)[code] = edges
+    return tri, quad
+
+
+def _p2_subtets() -> np.ndarray:
+    """(3,8,4) local P2 node indices of the 8 positive sub-tets, for each choice of the inner
+    octahedron's diagonal: 0 = (m01,m23), 1 = (m02,m13), 2 = (m03,m12)."""
+    ref = _ref_nodes()
+    corner = [[0, 4, 5, 6], [4, 1, 7, 8], [5, 7, 2, 9], [6, 8, 9, 3]]
+    opposite = [(4, 9), (5, 8), (6, 7)]
+    out = np.zeros((3, 8, 4), dtype=np.int64)
+    for d in range(3):
+        a, b = opposite[d]
+        (p, p2), (q, q2) = [opposite[k] for k in range(3) if k != d]
+        ring = [p, q, p2, q2]
+        sub = corner + [[a, b, ring[i], ring[(i + 1) % 4]] for i in range(4)]
+        for s in sub:
+            if _det(ref[s]) < 0:
+                s[2], s[3] = s[3], s[2]
+        out[d] = sub
+    return out
+
+
+_TRI, _QUAD = _marching_tables()
+_SUBTETS = _p2_subtets()
+_POPCOUNT = np.array([bin(c).count("1") for c in range(16)], dtype=np.int64)
+
+
+# ---------------------------------------------------------------------- result
+@dataclass(eq=False)
+class ZeroSurface:
+    """The zero set of a section: display geometry plus the welded surface for topology."""
+
+    vertices: np.ndarray  #: (k,3) display positions (model coordinates)
+    triangles: np.ndarray  #: (f,3) display triangles (degenerate ones dropped)
+    welded_triangles: np.ndarray  #: (f0,3) triangles on welded vertex ids (manifold)
+    welded_keys: np.ndarray  #: (nv,2) node pair (lo, hi) of each welded vertex
+    triangle_tets: np.ndarray  #: (f0,) tet each welded triangle was cut from
+    triangle_areas: np.ndarray  #: (f0,) areas in the mesh metric
+    order: int = 1
+    max_weld_discrepancy: float = 0.0  #: max |t - t'| between tets sharing a crossing
+    dropped_degenerate_triangles: int = 0
+    mesh: TetMesh | None = field(default=None, repr=False)
+    _topology: dict | None = field(default=None, repr=False)
+
+    @property
+    def area(self) -> float:
+        return float(self.triangle_areas.sum())
+
+    def topology(self) -> dict[str, Any]:
+        """Topology of the welded surface (JSON-ready). Keys: vertices, triangles (welded
+        counts, so χ = V - E + F), area, euler_characteristic, boundary_loops, components,
+        orientable, genus (sum over orientable components of (2 - χ_c - b_c)/2) and/or crosscaps
+        (sum over non-orientable components of 2 - χ_c - b_c), watertight, boundary_on_dM,
+        display_vertices, display_triangles, dropped_degenerate_triangles,
+        max_weld_discrepancy, order."""
+        if self._topology is None:
+            top, bedges = _surface_topology(self.welded_triangles)
+            top["area"] = self.area
+            top["boundary_on_dM"] = self._boundary_on_dM(bedges)
+            top.update(display_vertices=int(len(self.vertices)),
+                       display_triangles=int(len(self.triangles)),
+                       dropped_degenerate_triangles=int(self.dropped_degenerate_triangles),
+                       max_weld_discrepancy=float(self.max_weld_discrepancy),
+                       order=int(self.order))
+            self._topology = top
+        return dict(self._topology)
+
+    def _boundary_on_dM(self, bedges: np.ndarray) -> bool:
+        """Every boundary edge's two crossings have node pairs spanning a boundary triangle of M
+        (P2 midpoint nodes stand for their edge's two vertices)."""
+        if bedges.size == 0:
+            return True
+        mesh = self.mesh
+        if mesh is None or mesh.closed:
+            return False
+        n = mesh.n_vertices
+        nodes = self.welded_keys[bedges].reshape(len(bedges), 4)
+        mid = nodes >= n
+        sup = np.stack([nodes, nodes], axis=-1)
+        if mid.any():
+            sup[mid] = mesh.edges[nodes[mid] - n]
+        s = np.sort(sup.reshape(len(bedges), 8), axis=1)
+        distinct = 1 + (np.diff(s, axis=1) != 0).sum(1)
+        lo, hi = s[:, 0], s[:, -1]
+        md = np.where((s != lo[:, None]) & (s != hi[:, None]), s, -1).max(1)
+        if (distinct != 3).any():
+            return False
+        bt = mesh.triangles[mesh.boundary_triangles]
+        return bool(np.isin(_row_codes(np.stack([lo, md, hi], 1), n),
+                            _row_codes(bt, n)).all())
+
+
+def _row_codes(a: np.ndarray, n: int) -> np.ndarray:
+    """One comparable code per row of an int array with entries in [0, n)."""
+    if float(n) ** a.shape[1] < 2.0**62:
+        code = np.zeros(len(a), dtype=np.int64)
+        for j in range(a.shape[1]):
+            code = code * n + a[:, j]
+        return code
+    a = np.ascontiguousarray(a, dtype=np.int64)
+    return a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).ravel()
+
+
+# ---------------------------------------------------------------------- main entry
+def zero_surface(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = None,
+                 order: int = 1) -> ZeroSurface:
+    """Zero set of the real section with global coefficients ``values`` (P1: one per vertex;
+    P2: vertices then edge midpoints, DOF n + edge id) and transition values ``psi`` ((m,4) or
+    (m,10), ±1, None = trivial bundle): marching tetrahedra on ``ψ_τσ f^σ`` in each tet."""
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, not {order}")
+    n, m = mesh.n_vertices, mesh.n_tets
+    ndof = n if order == 1 else n + len(mesh.edges)
+    f = _real_values(values, ndof, order)
+    nloc = 4 if order == 1 else 10
+    ps = _real_psi(psi, m, nloc)
+
+    nodes = mesh.tets if order == 1 else np.hstack([mesh.tets, n + mesh.tet_edges])
+    f_sign = np.where(f == 0.0, np.finfo(np.float64).tiny, f)
+    v = f[nodes] if ps is None else ps * f[nodes]  # local values, exact zeros kept
+    s = f_sign[nodes] if ps is None else ps * f_sign[nodes]  # local values for signs
+    pos = s > 0
+    cut = np.flatnonzero(pos.any(1) & ~pos.all(1))  # tets the surface meets
+    nodes, v, s = nodes[cut], v[cut], s[cut]
+    X = mesh.corners[cut]
+    if order == 2:
+        X = np.concatenate([X, 0.5 * (X[:, LOCAL_EDGES[:, 0]] + X[:, LOCAL_EDGES[:, 1]])], 1)
+        m6 = X[:, 4:]
+        diag = np.stack([np.linalg.norm(m6[:, 0] - m6[:, 5], axis=1),
+                         np.linalg.norm(m6[:, 1] - m6[:, 4], axis=1),
+                         np.linalg.norm(m6[:, 2] - m6[:, 3], axis=1)], 1)
+        sub = _SUBTETS[np.argmin(diag, axis=1)]  # (k,8,4) local node ids
+        r = np.arange(len(cut))[:, None, None]
+        nodes, v, s, X = nodes[r, sub], v[r, sub], s[r, sub], X[r, sub]
+        nodes, v, s = nodes.reshape(-1, 4), v.reshape(-1, 4), s.reshape(-1, 4)
+        X = X.reshape(-1, 4, 3)
+        cut = np.repeat(cut, 8)
+        pos = s > 0
+        keep = np.flatnonzero(pos.any(1) & ~pos.all(1))
+        nodes, v, s, X, cut = nodes[keep], v[keep], s[keep], X[keep], cut[keep]
+    return _march(mesh, nodes, v, s, X, cut, ndof, order)
+
+
+def _real_values(values: np.ndarray, ndof: int, order: int) -> np.ndarray:
+    f = np.asarray(values)
+    if f.ndim != 1 or f.shape[0] != ndof:
+        raise ValueError(f"values must have shape ({ndof},) for P{order} on this mesh, "
+                         f"got {f.shape}")
+    if np.iscomplexobj(f):
+        k = int(np.argmax(np.abs(f)))
+        if abs(f[k]) > 0:
+            f = f * (abs(f[k]) / f[k])  # remove a global phase
+        if np.abs(f.imag).max() > 1e-8 * max(np.abs(f).max(), 1e-300):
+            raise ValueError("values are complex: a zero surface needs a real section")
+        f = f.real
+    f = np.asarray(f, dtype=np.float64)
+    if not np.isfinite(f).all():
+        raise ValueError("values contain NaN or infinity")
+    return f
+
+
+def _real_psi(psi: np.ndarray | None, m: int, nloc: int) -> np.ndarray | None:
+    if psi is None:
+        return None
+    p = np.asarray(psi)
+    if p.shape != (m, nloc):
+        raise ValueError(f"psi must have shape ({m}, {nloc}), got {p.shape}")
+    if np.iscomplexobj(p):
+        if np.abs(p.imag).max(initial=0.0) > 1e-9:
+            raise ValueError("psi is not real (±1): the zero surface needs a real line bundle")
+        p = p.real
+    p = np.asarray(p, dtype=np.float64)
+    if not np.allclose(np.abs(p), 1.0, atol=1e-9):
+        raise ValueError("psi values must be ±1 (real line bundle transitions)")
+    return np.sign(p)
+
+
+def _march(mesh: TetMesh, nodes: np.ndarray, v: np.ndarray, s: np.ndarray, X: np.ndarray,
+           parent: np.ndarray, ndof: int, order: int) -> ZeroSurface:
+    """Marching tetrahedra on positive (sub)tets with global node ids ``nodes`` (K,4), exact
+    local values ``v``, sign values ``s`` and corner positions ``X`` (K,4,3)."""
+    code = (s > 0).astype(np.int64) @ np.array([1, 2, 4, 8], dtype=np.int64)
+    pc = _POPCOUNT[code]
+    it = np.flatnonzero(pc != 2)
+    iq = np.flatnonzero(pc == 2)
+
+    def crossings(rows: np.ndarray, ledges: np.ndarray):
+        a, b = LOCAL_EDGES[ledges, 0], LOCAL_EDGES[ledges, 1]  # (k,c)
+        r = rows[:, None]
+        ga, gb = nodes[r, a], nodes[r, b]
+        swap = ga > gb
+        lo, hi = np.where(swap, gb, ga), np.where(swap, ga, gb)
+        va, vb = v[r, a], v[r, b]
+        vlo, vhi = np.where(swap, vb, va), np.where(swap, va, vb)
+        xa, xb = X[r, a], X[r, b]
+        xlo = np.where(swap[..., None], xb, xa)
+        xhi = np.where(swap[..., None], xa, xb)
+        t = vlo / (vlo - vhi)
+        t = np.where(vlo == 0.0, 0.0, np.where(vhi == 0.0, 1.0, t))
+        p = xlo + t[..., None] * (xhi - xlo)
+        return lo, hi, t, p
+
+    lo_t, hi_t, t_t, p_t = crossings(it, _TRI[code[it]])
+    lo_q, hi_q, t_q, p_q = crossings(iq, _QUAD[code[iq]])
+    # split each quad along its shorter diagonal (both splits keep the cyclic orientation)
+    d02 = np.einsum("ij,ij->i", p_q[:, 0] - p_q[:, 2], p_q[:, 0] - p_q[:, 2])
+    d13 = np.einsum("ij,ij->i", p_q[:, 1] - p_q[:, 3], p_q[:, 1] - p_q[:, 3])
+    split = np.where((d02 <= d13)[:, None, None], np.array([[0, 1, 2], [0, 2, 3]]),
+                     np.array([[0, 1, 3], [1, 2, 3]]))  # (kq,2,3)
+    rq = np.arange(len(iq))[:, None, None]
+
+    def q2t(a: np.ndarray) -> np.ndarray:
+        return a[rq, split].reshape((-1, 3) + a.shape[2:])
+
+    lo = np.concatenate([lo_t, q2t(lo_q)])
+    hi = np.concatenate([hi_t, q2t(hi_q)])
+    t = np.concatenate([t_t, q2t(t_q)])
+    P = np.concatenate([p_t, q2t(p_q)])  # (f0,3,3)
+    tet = np.concatenate([parent[it], np.repeat(parent[iq], 2)])
+
+    # welding by node pair
+    key = (lo * np.int64(ndof) + hi).ravel()
+    ukey, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    inv = inv.ravel()
+    wtri = inv.reshape(-1, 3)
+    tflat = t.ravel()
+    weld_err = float(np.abs(tflat - tflat[first][inv]).max(initial=0.0))
+    wkeys = np.stack([ukey // ndof, ukey % ndof], 1)
+
+    # coherent orientation of each orientable component
+    flip = _orientation_flips(wtri, len(ukey))
+    wtri = np.where(flip[:, None], wtri[:, ::-1], wtri)
+    P = np.where(flip[:, None, None], P[:, ::-1], P)
+    lo = np.where(flip[:, None], lo[:, ::-1], lo)
+    hi = np.where(flip[:, None], hi[:, ::-1], hi)
+    t = np.where(flip[:, None], t[:, ::-1], t)
+
+    areas = _triangle_areas(P, mesh.metric)
+
+    # display surface: merge crossings at zero nodes, copy glued vertices per position
+    slo = np.where(t == 1.0, hi, lo)
+    shi = np.where(t == 0.0, lo, hi)
+    cols = [(slo * np.int64(ndof) + shi).ravel()]
+    if mesh.glued:
+        ext = mesh.corners.reshape(-1, 3)
+        scale = float(np.max(ext.max(0) - ext.min(0))) or 1.0
+        q = np.round(P.reshape(-1, 3) / (1e-9 * scale)).astype(np.int64)
+        cols += [q[:, 0], q[:, 1], q[:, 2]]
+    did, dfirst = _unique_rows_index(np.stack(cols, 1))
+    dtri = did.reshape(-1, 3)
+    good = (dtri[:, 0] != dtri[:, 1]) & (dtri[:, 1] != dtri[:, 2]) & (dtri[:, 0] != dtri[:, 2])
+    dverts = P.reshape(-1, 3)[dfirst]
+    return ZeroSurface(vertices=dverts, triangles=dtri[good], welded_triangles=wtri,
+                       welded_keys=wkeys, triangle_tets=tet, triangle_areas=areas, order=order,
+                       max_weld_discrepancy=weld_err,
+                       dropped_degenerate_triangles=int((~good).sum()), mesh=mesh)
+
+
+def _unique_rows_index(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ids of the unique rows of an int array (in sorted order) and a first index of each."""
+    if a.shape[1] == 1:
+        _, first, inv = np.unique(a[:, 0], return_index=True, return_inverse=True)
+        return inv.ravel(), first
+    order = np.lexsort(a.T[::-1])
+    sa = a[order]
+    new = np.ones(len(a), dtype=bool)
+    new[1:] = (sa[1:] != sa[:-1]).any(1)
+    ids = np.cumsum(new) - 1
+    out = np.empty(len(a), dtype=np.int64)
+    out[order] = ids
+    return out, order[new]
+
+
+def _triangle_areas(P: np.ndarray, metric) -> np.ndarray:
+    """Areas of flat triangles (f,3,3): Euclidean exactly, else 3-midpoint quadrature of
+    sqrt(det g), g_ij = e_i^T G e_j the metric pulled back to the triangle."""
+    e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+    if metric.is_euclidean:
+        return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    out = np.zeros(len(P))
+    for a, b in ((0, 1), (1, 2), (0, 2)):
+        G = metric.tensor(0.5 * (P[:, a] + P[:, b]))
+        g11 = np.einsum("fi,fij,fj->f", e1, G, e1)
+        g12 = np.einsum("fi,fij,fj->f", e1, G, e2)
+        g22 = np.einsum("fi,fij,fj->f", e2, G, e2)
+        out += np.sqrt(np.maximum(g11 * g22 - g12**2, 0.0))
+    return out / 6.0
+
+
+# ---------------------------------------------------------------------- triangle topology
+def _half_edges(F: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Half-edges of triangles: start, end vertex, unique edge id of each, edge counts."""
+    start = F.ravel()
+    end = F[:, [1, 2, 0]].ravel()
+    lo, hi = np.minimum(start, end), np.maximum(start, end)
+    nv = int(F.max()) + 1 if F.size else 0
+    _, eid, cnt = np.unique(lo * np.int64(nv) + hi, return_inverse=True, return_counts=True)
+    return start, end, eid.ravel(), cnt
+
+
+def _edge_pairs(eid: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two half-edges of every edge shared by exactly two triangles."""
+    order = np.argsort(eid, kind="stable")
+    first = np.searchsorted(eid[order], np.flatnonzero(cnt == 2))
+    return order[first], order[first + 1]
+
+
+def _orientation_flips(F: np.ndarray, nv: int) -> np.ndarray:
+    """(f,) True for triangles to reverse so that every orientable component is coherently
+    oriented like its lowest triangle (orientation double cover, no loop)."""
+    f = len(F)
+    if f == 0:
+        return np.zeros(0, dtype=bool)
+    start, end, eid, cnt = _half_edges(F)
+    h1, h2 = _edge_pairs(eid, cnt)
+    lab = _double_cover_labels(f, h1, h2, start)
+    # nodes ascend, so the first node of a label is its lowest: (L,+) for the sheet through the
+    # lowest triangle L of an orientable component; the other sheet starts later
+    _, first = np.unique(lab, return_index=True)
+    return first[lab[:f]] > first[lab[f:]]
+
+
+def _double_cover_labels(f: int, h1: np.ndarray, h2: np.ndarray,
+                         start: np.ndarray) -> np.ndarray:
+    """Component labels of the orientation double cover, nodes t (+) and t + f (-): across an
+    edge traversed in opposite directions the sheets continue, in the same direction they swap."""
+    t1, t2 = h1 // 3, h2 // 3
+    same = start[h1] == start[h2]
+    a = np.concatenate([t1, t1 + f])
+    b = np.concatenate([np.where(same, t2 + f, t2), np.where(same, t2, t2 + f)])
+    _, lab = connected_components(coo_matrix((np.ones(a.size), (a, b)), shape=(2 * f, 2 * f)),
+                                  directed=False)
+    return lab
+
+
+def _components_per_group(n_nodes: int, a: np.ndarray, b: np.ndarray,
+                          group: np.ndarray, n_groups: int) -> np.ndarray:
+    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes))
+    n_lab, lab = connected_components(g, directed=False)
+    cg = np.empty(n_lab, dtype=np.int64)
+    cg[lab] = group
+    return np.bincount(cg, minlength=n_groups)
+
+
+def surface_topology(triangles: np.ndarray) -> dict[str, Any]:
+    """Topology of a triangle surface given by vertex ids (see :func:`_surface_topology`)."""
+    return _surface_topology(triangles)[0]
+
+
+def _surface_topology(triangles: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
+    """Topology of a triangle surface given combinatorially (vertex ids).
+
+    χ = V - E + F per connected component (through shared edges); boundary loops = connected
+    components of the boundary-edge graph; orientable iff the orientation double cover (triangle
+    × {±}, adjacent sheets swapped across edges traversed in the same direction) has twice as many
+    components; genus g = (2 - χ - b)/2 per orientable component, crosscaps k = 2 - χ - b per
+    non-orientable one; watertight = every edge in 1 or 2 triangles and every vertex star one fan.
+    """
+    F = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    f = len(F)
+    if f == 0:
+        return {"vertices": 0, "triangles": 0, "euler_characteristic": 0, "boundary_loops": 0,
+                "components": 0, "orientable": True, "genus": 0,
+                "watertight": True}, np.zeros((0, 2), dtype=np.int64)
+    used = np.unique(F)
+    nv = int(len(used))
+    start, end, eid, cnt = _half_edges(F)
+    ne = len(cnt)
+    h1, h2 = _edge_pairs(eid, cnt)
+    t1, t2 = h1 // 3, h2 // 3
+    # components through shared edges
+    _, comp = connected_components(coo_matrix((np.ones(t1.size), (t1, t2)), shape=(f, f)),
+                                   directed=False)
+    nc = int(comp.max() + 1)
+    # vertex / edge component (any incident triangle: they agree on a connected star)
+    vcomp = np.zeros(int(F.max()) + 1, dtype=np.int64)
+    vcomp[F.ravel()] = np.repeat(comp, 3)
+    ecomp = np.zeros(ne, dtype=np.int64)
+    ecomp[eid] = np.repeat(comp, 3)
+    chi_c = (np.bincount(vcomp[used], minlength=nc) - np.bincount(ecomp, minlength=nc)
+             + np.bincount(comp, minlength=nc))
+    # boundary loops
+    bh = np.flatnonzero(cnt[eid] == 1)
+    bedges = np.stack([start[bh], end[bh]], 1)
+    if bh.size:
+        bv, binv = np.unique(bedges, return_inverse=True)
+        binv = binv.reshape(-1, 2)
+        nl, llab = connected_components(
+            coo_matrix((np.ones(len(bh)), (binv[:, 0], binv[:, 1])), shape=(bv.size, bv.size)),
+            directed=False)
+        loop_comp = np.zeros(nl, dtype=np.int64)
+        loop_comp[llab[binv[:, 0]]] = comp[bh // 3]
+        b_c = np.bincount(loop_comp, minlength=nc)
+    else:
+        nl, b_c = 0, np.zeros(nc, dtype=np.int64)
+    # orientability per component via the double cover
+    same = start[h1] == start[h2]
+    lab2 = _double_cover_labels(f, h1, h2, start)
+    orient_c = np.ones(nc, dtype=bool)
+    orient_c[comp[lab2[:f] == lab2[f:]]] = False
+    # manifold vertices: the corners at a vertex form one fan through shared edges
+    c1s, c1e = h1, 3 * t1 + (h1 % 3 + 1) % 3
+    c2s, c2e = h2, 3 * t2 + (h2 % 3 + 1) % 3
+    la = np.concatenate([c1s, c1e])
+    lb = np.concatenate([np.where(same, c2s, c2e), np.where(same, c2e, c2s)])
+    fans = _components_per_group(3 * f, la, lb, F.ravel(), int(F.max()) + 1)
+    watertight = bool(cnt.max() <= 2 and (fans[used] == 1).all())
+
+    chi = int(chi_c.sum())
+    out: dict[str, Any] = {
+        "vertices": nv, "triangles": int(f), "euler_characteristic": chi,
+        "boundary_loops": int(nl), "components": nc, "orientable": bool(orient_c.all()),
+        "watertight": watertight,
+    }
+    if orient_c.any():
+        out["genus"] = int(((2 - chi_c - b_c)[orient_c] // 2).sum())
+    if not orient_c.all():
+        out["crosscaps"] = int((2 - chi_c - b_c)[~orient_c].sum())
+    return out, bedges

@@ -1,0 +1,103 @@
+"""The CLI contract (issue 2): JSON keys, exit codes, one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flatbundle.core.cli import main
+from flatbundle.core.mesh import save_mesh
+from flatbundle.core.structured import box_mesh, carve_cells, square_ring_cells, torus3_mesh
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    ring = carve_cells(box_mesh(9), 9, square_ring_cells(2, 6, 4))
+    return {
+        "ring": str(save_mesh(ring, d / "ring.vtu")),
+        "torus": str(save_mesh(torus3_mesh(5), d / "t3.npz")),
+        "ball": str(save_mesh(box_mesh(3), d / "ball.msh")),
+        "dir": d,
+    }
+
+
+def run_json(capsys, *argv):
+    code = main([*argv, "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_info_keys(capsys, files):
+    info = run_json(capsys, "info", files["ring"])
+    for key in ("tets", "vertices", "boundary_components", "closed", "orientable", "betti",
+                "h1", "z2_generators"):
+        assert key in info
+    assert info["h1"] == {"rank": 1, "torsion": []}
+    assert info["betti"] == [1, 1, 1, 0] and info["boundary_components"] == 2
+    t3 = run_json(capsys, "info", files["torus"])
+    assert t3["h1"]["rank"] == 3 and t3["z2_generators"] == 3 and t3["closed"]
+
+
+def test_spectrum_keys_and_twist(capsys, files):
+    triv = run_json(capsys, "spectrum", files["ring"], "--holonomy", "0", "--k", "4")
+    tw = run_json(capsys, "spectrum", files["ring"], "--k", "4")
+    for key in ("eigenvalues", "order", "dofs", "holonomy", "seconds"):
+        assert key in tw
+    assert tw["holonomy"] == [1] and triv["holonomy"] == [0]
+    assert abs(triv["eigenvalues"][0]) < 1e-8
+    assert tw["eigenvalues"][0] > 0.1
+
+
+def test_surface_writes_file(capsys, files):
+    out = files["dir"] / "s.ply"
+    s = run_json(capsys, "surface", files["ring"], "--out", str(out))
+    for key in ("eigenvalue", "vertices", "triangles", "area", "euler_characteristic",
+                "boundary_loops", "components", "orientable"):
+        assert key in s
+    assert out.exists() and out.stat().st_size > 100
+    assert s["euler_characteristic"] in (0, 1) and s["components"] == 1
+
+
+def test_ball_has_no_nontrivial_bundle(capsys, files):
+    info = run_json(capsys, "info", files["ball"])
+    assert info["h1"]["rank"] == 0 and info["z2_generators"] == 0
+    code = main(["surface", files["ball"], "--holonomy", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "no nontrivial real line bundle" in err
+    code = main(["surface", files["ball"]])
+    err = capsys.readouterr().err
+    assert code == 2 and "constant" in err
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["info", "missing.vtu"], "not found"),
+    (["info", "no-such-thing"], "neither a mesh file"),
+    (["spectrum", "RING", "--holonomy", "1,1"], "needs 1 entries"),
+    (["spectrum", "RING", "--holonomy", "x"], "comma-separated"),
+    (["surface", "RING", "--eigen", "-1"], "out of range"),
+])
+def test_errors_exit_2_one_line(capsys, files, argv, msg):
+    argv = [files["ring"] if a == "RING" else a for a in argv]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert msg in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_console_entry_point_runs(files):
+    proc = subprocess.run([sys.executable, "-m", "flatbundle.core", "info", files["ring"],
+                           "--json"], capture_output=True, text=True, check=True)
+    assert json.loads(proc.stdout)["h1"]["rank"] == 1
+
+
+def test_bad_mesh_file_exit_2(files):
+    bad = files["dir"] / "bad.npz"
+    np.savez(bad, points=np.zeros((4, 3)), tets=np.array([[0, 1, 2, 3]]))
+    proc = subprocess.run([sys.executable, "-m", "flatbundle.core", "info", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "degenerate" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -1,0 +1,48 @@
+"""End to end on a box minus a solid torus (issue 2, 'Must show'), deterministic geometry."""
+
+import numpy as np
+import pytest
+
+from flatbundle.core.pipeline import Cancelled, Pipeline, run_pipeline
+from flatbundle.core.structured import box_mesh, carve_cells, square_ring_cells
+
+
+@pytest.fixture(scope="module")
+def ring():
+    return carve_cells(box_mesh(9), 9, square_ring_cells(2, 6, 4))
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_box_minus_solid_torus(ring, order):
+    pipe = Pipeline(ring)
+    assert pipe.topology.h1_rank == 1 and pipe.topology.n_z2 == 1
+    triv = pipe.spectrum([0], order, 4).eigenvalues
+    twisted = pipe.run([1], order, k=4)
+    assert abs(triv[0]) < 1e-8 and triv[1] > 0.5
+    assert twisted.eigenvalues[0] > 0.5
+    # interlacing-free sanity: the twisted ground state lies below the trivial second level
+    assert twisted.eigenvalues[0] < triv[1] * 4
+    topo = twisted.surface.topology()
+    assert topo["components"] == 1
+    assert topo["euler_characteristic"] in (0, 1)  # a disc spanning the ring, or an annulus
+    assert topo["watertight"] and topo["boundary_on_dM"]
+    assert topo["boundary_loops"] >= 1 and topo["orientable"]
+    rep = twisted.report()
+    assert rep["topology"]["h1"]["rank"] == 1 and rep["surface"]["area"] > 0
+
+
+def test_deterministic(ring):
+    a = run_pipeline(ring, [1], k=5).eigenvalues
+    b = run_pipeline(ring, [1], k=5).eigenvalues
+    assert np.array_equal(a, b)
+
+
+def test_cancel_raises_before_work(ring):
+    with pytest.raises(Cancelled):
+        run_pipeline(ring, [1], cancel=lambda: True)
+
+
+def test_progress_reports_stages(ring):
+    seen = []
+    run_pipeline(ring, [1], k=3, progress=lambda s, f: seen.append(s))
+    assert seen[0] == "topology" and "spectrum" in seen and seen[-1] == "done"
