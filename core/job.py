@@ -1,0 +1,266 @@
+"""One pipeline job from a JSON spec: the entry point of the Blender add-on's child process.
+
+``python -m flatbundle.core.job SPEC.json OUT_DIR`` reads the spec, writes one JSON object per line
+to stdout (``{"stage": str, "fraction": float}`` while running, then ``{"done": true}`` or
+``{"error": "one sentence"}``) and its results to ``OUT_DIR/result.json`` (summary) and
+``OUT_DIR/result.npz`` (arrays). Exit code 0 on success, 2 on bad input, 1 on a bug.
+
+The spec (all keys but ``source`` optional)::
+
+    {"action": "analyze" | "compute",
+     "source": {"kind": "preset", "name": "trefoil"}
+             | {"kind": "surface", "path": "surface.npz", "name": "Torus"}  # vertices, triangles
+             | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
+     "domain": "solid" | "box" | "ball", "resolution": float | null,
+     "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null}
+
+:func:`run_job` is the same job in-process (the add-on's blocking ``execute()``): it returns
+``(summary, arrays)``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .mesh import MeshError
+
+Progress = Callable[[str, float], None]
+Cancel = Callable[[], bool]
+
+
+class JobError(ValueError):
+    """The job cannot run on this input; the message is one sentence for the user."""
+
+
+class JobCancelled(RuntimeError):
+    """The cancel callback asked the job to stop."""
+
+
+DOMAINS = ("solid", "box", "ball")
+
+
+def _surface_arrays(obj) -> tuple[np.ndarray, np.ndarray] | None:
+    """(V, F) of a surface-like object (attributes vertices/triangles or faces, or a tuple)."""
+    if obj is None:
+        return None
+    if isinstance(obj, tuple | list) and len(obj) == 2:
+        v, f = obj
+    else:
+        v = getattr(obj, "vertices", getattr(obj, "points", None))
+        f = getattr(obj, "triangles", getattr(obj, "faces", None))
+    if v is None or f is None:
+        return None
+    return np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+
+
+def _build_domain(spec: dict, progress: Progress):
+    """Domain (with ``.mesh``) for the spec's source; extras: tube surfaces and box."""
+    source = spec.get("source") or {}
+    kind = source.get("kind")
+    resolution = spec.get("resolution")
+    progress("meshing", 0.0)
+    if kind == "preset":
+        from .presets import build_preset_domain, load_preset
+
+        try:
+            preset = load_preset(source["name"])
+        except (KeyError, FileNotFoundError) as exc:
+            raise JobError(f"There is no preset named {source.get('name')!r}.") from exc
+        return build_preset_domain(preset, resolution=resolution)
+    if kind == "surface":
+        from . import domains
+
+        with np.load(source["path"]) as data:
+            v = np.asarray(data["vertices"], dtype=np.float64)
+            f = np.asarray(data["triangles"], dtype=np.int64)
+        which = spec.get("domain", "box")
+        name = str(source.get("name") or "surface")
+        res = {} if resolution is None else {"resolution": resolution}
+        if which == "solid":
+            return domains.solid_domain(v, f, name=name, **res)
+        if which == "box":
+            return domains.complement_in_box([(v, f)], name=name, **res)
+        if which == "ball":
+            return domains.complement_in_ball([(v, f)], name=name, **res)
+        raise JobError(f"Unknown domain {which!r}: choose one of {', '.join(DOMAINS)}.")
+    if kind == "mesh":
+        from types import SimpleNamespace
+
+        from .mesh import load_mesh
+
+        mesh = load_mesh(source["path"])
+        return SimpleNamespace(mesh=mesh, box=np.stack([mesh.points.min(0), mesh.points.max(0)]))
+    raise JobError("The job names no source: give a preset, a surface or a mesh file.")
+
+
+def _domain_extras(domain, show_surfaces: bool) -> dict[str, np.ndarray]:
+    """Display geometry of a domain: its obstacle/tube surfaces (if asked) and box corners."""
+    arrays: dict[str, np.ndarray] = {}
+    surfaces = getattr(domain, "surfaces", None) if show_surfaces else None
+    pieces = [s for s in (_surface_arrays(t) for t in (surfaces or [])) if s is not None]
+    if pieces and getattr(domain, "kind", "") != "solid":
+        offset = np.cumsum([0] + [len(v) for v, _ in pieces])
+        arrays["tube_vertices"] = np.concatenate([v for v, _ in pieces])
+        arrays["tube_triangles"] = np.concatenate(
+            [f + o for (_, f), o in zip(pieces, offset[:-1], strict=True)])
+    box = getattr(domain, "box", None)
+    if box is not None:
+        if not isinstance(box, np.ndarray | list | tuple):
+            box = [getattr(box, "lo", getattr(box, "min", None)),
+                   getattr(box, "hi", getattr(box, "max", None))]
+        try:
+            arr = np.asarray(box, dtype=np.float64)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is not None and arr.shape == (2, 3):
+            arrays["box"] = arr
+    return arrays
+
+
+def _generator_names(summary: dict, domain) -> list[str]:
+    """Names of the Z2 generators: the core's names if given; for a knot (one component, one
+    generator) "flip around <component>"; otherwise "generator i"."""
+    names = summary.get("generator_names") or summary.get("generators")
+    n = int(summary.get("z2_generators", 0) or 0)
+    if isinstance(names, list | tuple) and len(names) == n:
+        return [str(x) for x in names]
+    comps = list(getattr(domain, "component_names", []) or [])
+    if n == 1 and len(comps) == 1:
+        return [f"flip around {comps[0]}"]
+    return [f"generator {i + 1}" for i in range(n)]
+
+
+def run_job(spec: dict, progress: Progress | None = None,
+            cancel: Cancel | None = None) -> tuple[dict, dict[str, np.ndarray]]:
+    """Run an ``analyze`` (mesh + topology) or ``compute`` (whole pipeline) job.
+
+    Returns a JSON-able summary ``{"action", "topology", "generators", "mesh", ...}`` plus, for
+    ``compute``, ``"eigenvalues"`` and ``"surface"`` (its topology dict), and arrays
+    ``surface_vertices`` (k,3), ``surface_triangles`` (f,3), ``tube_*``, ``box``.
+    Raises :class:`JobError` (bad input, one sentence) or :class:`JobCancelled`.
+    """
+    progress = progress or (lambda stage, fraction: None)
+    cancel = cancel or (lambda: False)
+
+    def check() -> None:
+        if cancel():
+            raise JobCancelled("cancelled")
+
+    def prog(stage: str, fraction: float) -> None:
+        progress(stage, fraction)
+        check()
+
+    t0 = time.perf_counter()
+    action = spec.get("action", "compute")
+    if action not in ("analyze", "compute"):
+        raise JobError(f"Unknown action {action!r}: use analyze or compute.")
+    try:
+        domain = _build_domain(spec, prog)
+    except MeshError as exc:
+        raise JobError(str(exc).rstrip(".") + ".") from exc
+    check()
+    mesh = domain.mesh
+    arrays = _domain_extras(domain, (spec.get("source") or {}).get("kind") == "preset")
+    from . import pipeline
+
+    summary: dict = {"action": action,
+                     "mesh": {"tets": int(mesh.n_tets), "vertices": int(mesh.n_vertices)}}
+    if action == "analyze":
+        prog("topology", 0.5)
+        try:
+            topo = pipeline.Pipeline(mesh, prog, cancel).topology
+        except pipeline.Cancelled as exc:
+            raise JobCancelled("cancelled") from exc
+        summary["topology"] = _jsonable(pipeline.topology_summary(mesh, topo))
+    else:
+        holonomy = spec.get("holonomy")
+        eigen = int(spec.get("eigen", 0))
+        pipe = pipeline.Pipeline(mesh, prog, cancel)
+        try:
+            if int(pipe.topology.n_z2) == 0 and eigen == 0:
+                raise JobError(
+                    "This domain has H^1(M; Z2) = 0, so it carries no nontrivial real line "
+                    "bundle and the trivial ground state (a constant) has no zero surface.")
+            result = pipe.run(holonomy, order=int(spec.get("order", 1)),
+                              k=int(spec.get("k", 10)), eigen=eigen)
+        except pipeline.Cancelled as exc:
+            raise JobCancelled("cancelled") from exc
+        except (ValueError, MeshError) as exc:
+            if isinstance(exc, JobError):
+                raise
+            if cancel():
+                raise JobCancelled("cancelled") from exc
+            msg = str(exc).rstrip(".")
+            raise JobError(msg[:1].upper() + msg[1:] + ".") from exc
+        check()
+        summary["topology"] = _jsonable(pipeline.topology_summary(mesh, result.topology))
+        summary["holonomy"] = [int(h) for h in result.holonomy]
+        summary["eigenvalues"] = [float(x) for x in np.asarray(result.eigenvalues).ravel()]
+        surf = result.surface
+        summary["surface"] = _jsonable(surf.topology())
+        arrays["surface_vertices"] = np.asarray(surf.vertices, dtype=np.float64)
+        arrays["surface_triangles"] = np.asarray(surf.triangles, dtype=np.int64)
+    summary["generators"] = _generator_names(summary["topology"], domain)
+    summary["seconds"] = time.perf_counter() - t0
+    progress("done", 1.0)
+    return summary, arrays
+
+
+def _jsonable(x):
+    """Plain JSON types from numpy scalars/arrays inside dicts and lists."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.floating):
+        return float(x)
+    return x
+
+
+def _emit(obj: dict) -> None:
+    sys.stdout.write(json.dumps(obj) + "\n")
+    sys.stdout.flush()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m flatbundle.core.job SPEC.json OUT_DIR``; see the module docstring."""
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 2:
+        _emit({"error": "usage: python -m flatbundle.core.job SPEC.json OUT_DIR"})
+        return 2
+    out = Path(argv[1])
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        spec = json.loads(Path(argv[0]).read_text())
+        summary, arrays = run_job(spec, progress=lambda s, f: _emit(
+            {"stage": s, "fraction": round(float(f), 4)}))
+    except (JobError, MeshError, OSError, ValueError, KeyError) as exc:
+        _emit({"error": str(exc) or type(exc).__name__})
+        return 2
+    except Exception as exc:  # a bug: keep the traceback on stderr, one line on stdout
+        traceback.print_exc()
+        _emit({"error": f"Internal error ({type(exc).__name__}: {exc})."})
+        return 1
+    np.savez(out / "result.npz", **arrays)
+    tmp = out / "result.json.tmp"
+    tmp.write_text(json.dumps(summary))
+    tmp.replace(out / "result.json")
+    _emit({"done": True})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

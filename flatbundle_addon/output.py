@@ -1,0 +1,154 @@
+"""Output objects: one collection per source with the zero surface, the tube and a wire box.
+
+The zero surface gets a two-sided material (Geometry "Backfacing" -> Mix Shader, front and back
+colours differ), so a non-orientable surface visibly shows its single side.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from .bridge import box_corners, mesh_from_arrays
+
+SOURCE_KEY = "flatbundle_source"
+FRONT = (0.85, 0.35, 0.10, 1.0)
+BACK = (0.10, 0.35, 0.85, 1.0)
+
+
+def _use_nodes(mat: bpy.types.Material) -> None:
+    """Node-based material (always so from Blender 5.0, where ``use_nodes`` is deprecated)."""
+    if bpy.app.version < (5, 0, 0):
+        mat.use_nodes = True
+
+
+def two_sided_material(name: str = "FlatBundle Two-Sided") -> bpy.types.Material:
+    """A material whose front (orange) and back (blue) faces differ: Backfacing -> Mix Shader."""
+    mat = bpy.data.materials.get(name)
+    if mat is not None and mat.get("flatbundle_two_sided"):
+        return mat
+    mat = bpy.data.materials.new(name)
+    mat["flatbundle_two_sided"] = True
+    _use_nodes(mat)
+    mat.use_backface_culling = False
+    mat.diffuse_color = FRONT
+    nt = mat.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    geo = nt.nodes.new("ShaderNodeNewGeometry")
+    front = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    back = nt.nodes.new("ShaderNodeBsdfPrincipled")
+    front.name, back.name = "Front", "Back"
+    front.label, back.label = "Front", "Back"
+    front.inputs["Base Color"].default_value = FRONT
+    back.inputs["Base Color"].default_value = BACK
+    for bsdf in (front, back):
+        bsdf.inputs["Roughness"].default_value = 0.45
+    out.location, mix.location, geo.location = (400, 0), (200, 0), (0, 250)
+    front.location, back.location = (-100, 0), (-100, -400)
+    nt.links.new(geo.outputs["Backfacing"], mix.inputs["Fac"])
+    nt.links.new(front.outputs["BSDF"], mix.inputs[1])
+    nt.links.new(back.outputs["BSDF"], mix.inputs[2])
+    nt.links.new(mix.outputs["Shader"], out.inputs["Surface"])
+    return mat
+
+
+def tube_material(name: str = "FlatBundle Tube") -> bpy.types.Material:
+    """A plain grey material for knot tubes and obstacles."""
+    mat = bpy.data.materials.get(name)
+    if mat is None:
+        mat = bpy.data.materials.new(name)
+        _use_nodes(mat)
+        bsdf = mat.node_tree.nodes.get("Principled BSDF")
+        if bsdf is not None:
+            bsdf.inputs["Base Color"].default_value = (0.6, 0.6, 0.62, 1.0)
+            bsdf.inputs["Roughness"].default_value = 0.3
+        mat.diffuse_color = (0.6, 0.6, 0.62, 1.0)
+    return mat
+
+
+def find_output(source: str) -> bpy.types.Collection | None:
+    """The output collection of a source (tagged with its name), if any."""
+    for coll in bpy.data.collections:
+        if coll.get(SOURCE_KEY) == source:
+            return coll
+    return None
+
+
+def remove_output(source: str) -> None:
+    """Delete a source's previous output: its collection, objects and their mesh data."""
+    coll = find_output(source)
+    if coll is None:
+        return
+    for obj in list(coll.all_objects):
+        data = obj.data
+        bpy.data.objects.remove(obj, do_unlink=True)
+        if isinstance(data, bpy.types.Mesh) and data.users == 0:
+            bpy.data.meshes.remove(data)
+    for child in list(coll.children_recursive):
+        bpy.data.collections.remove(child)
+    bpy.data.collections.remove(coll)
+
+
+def class_label(generators: list[str], holonomy: list[int] | None) -> str:
+    """Short name of the bundle class: the flipped generators, or 'trivial'."""
+    if not generators:
+        return "trivial"
+    hol = [1] * len(generators) if holonomy is None else list(holonomy)
+    flipped = [str(i + 1) for i, h in enumerate(hol) if h]
+    return "trivial" if not flipped else "flip " + ",".join(flipped)
+
+
+def build_output(scene: bpy.types.Scene, source: str, summary: dict,
+                 arrays: dict[str, np.ndarray], holonomy: list[int] | None,
+                 show_tube: bool = True, show_box: bool = True) -> dict[str, bpy.types.Object]:
+    """Replace ``source``'s output by a new collection with the run's objects; return them."""
+    remove_output(source)
+    coll = bpy.data.collections.new(f"FlatBundle {source}")
+    coll[SOURCE_KEY] = source
+    scene.collection.children.link(coll)
+    made: dict[str, bpy.types.Object] = {}
+    label = class_label(summary.get("generators", []), holonomy)
+    if "surface_vertices" in arrays and len(arrays["surface_triangles"]):
+        name = f"{source} surface ({label})"
+        me = mesh_from_arrays(name, arrays["surface_vertices"], arrays["surface_triangles"])
+        me.materials.append(two_sided_material())
+        obj = bpy.data.objects.new(name, me)
+        obj["flatbundle_topology"] = str(summary.get("surface", {}))
+        coll.objects.link(obj)
+        made["surface"] = obj
+    if show_tube and "tube_vertices" in arrays:
+        name = f"{source} tube"
+        me = mesh_from_arrays(name, arrays["tube_vertices"], arrays["tube_triangles"])
+        me.materials.append(tube_material())
+        obj = bpy.data.objects.new(name, me)
+        coll.objects.link(obj)
+        made["tube"] = obj
+    if show_box and "box" in arrays:
+        made["box"] = wire_box(f"{source} box", arrays["box"], coll)
+    return made
+
+
+BOX_QUADS = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3],
+                      [0, 4, 6, 2], [1, 3, 7, 5]], dtype=np.int32)
+
+
+def wire_box(name: str, lo_hi: np.ndarray, coll: bpy.types.Collection) -> bpy.types.Object:
+    """The box as thin beams (a quad cube with a Wireframe modifier), so it also renders."""
+    corners = box_corners(lo_hi)
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(8)
+    me.vertices.foreach_set("co", corners.astype(np.float32).ravel())
+    me.loops.add(24)
+    me.loops.foreach_set("vertex_index", BOX_QUADS.ravel())
+    me.polygons.add(6)
+    me.polygons.foreach_set("loop_start", np.arange(0, 24, 4, dtype=np.int32))
+    me.update(calc_edges=True)
+    me.materials.append(tube_material())
+    obj = bpy.data.objects.new(name, me)
+    mod = obj.modifiers.new("Wire", "WIREFRAME")
+    mod.thickness = 0.004 * float(np.linalg.norm(corners[7] - corners[0]))
+    mod.use_even_offset = True
+    coll.objects.link(obj)
+    return obj

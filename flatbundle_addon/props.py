@@ -1,0 +1,159 @@
+"""Scene settings and last-run results of the Flat Bundle panel (``scene.flatbundle``)."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+_PRESET_ITEMS: list[tuple[str, str, str]] = []
+
+
+def preset_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
+    """Enum items from the core's preset list (kept referenced: Blender needs stable strings)."""
+    global _PRESET_ITEMS
+    if not _PRESET_ITEMS:
+        items = []
+        try:
+            from ..core.presets import list_presets
+
+            for entry in list_presets():
+                name = entry if isinstance(entry, str) else getattr(entry, "name", None)
+                if name is None and isinstance(entry, dict):
+                    name = entry.get("name")
+                desc = "" if isinstance(entry, str) else (
+                    getattr(entry, "description", None)
+                    or (entry.get("description", "") if isinstance(entry, dict) else ""))
+                items.append((str(name), str(name), str(desc) or f"Preset {name}"))
+        except Exception:  # presets unavailable: the panel says so
+            items = []
+        _PRESET_ITEMS = items or [("NONE", "(no presets)", "No presets are installed")]
+    return _PRESET_ITEMS
+
+
+class FLATBUNDLE_PG_generator(bpy.types.PropertyGroup):
+    """One generator of H^1(M; Z2) and whether the bundle flips sign around it."""
+
+    label: StringProperty(
+        name="Generator", description="Name of this Z2 cohomology generator (by its loop)")
+    flip: BoolProperty(
+        name="Flip", default=True,
+        description="Holonomy -1 (the section changes sign) around this generator's loop")
+
+
+class FLATBUNDLE_PG_eigenvalue(bpy.types.PropertyGroup):
+    """One eigenvalue of the last Compute (stored for display)."""
+
+    value: FloatProperty(name="Eigenvalue", description="Laplacian eigenvalue", precision=5)
+
+
+class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
+    """Settings of the Flat Bundle panel and the results of its last Analyze / Compute."""
+
+    source: EnumProperty(
+        name="Source", default="OBJECT",
+        description="What to compute on: the active mesh object or a built-in preset",
+        items=[("OBJECT", "Active Object", "The active mesh object (a closed surface)"),
+               ("PRESET", "Preset", "A built-in knot, link or domain preset"),
+               ("FILE", "Mesh File", "A tetrahedral mesh file (.vtu, .msh, .mesh or .npz)")])
+    mesh_path: StringProperty(
+        name="Mesh File", subtype="FILE_PATH",
+        description="Tetrahedral mesh of a 3-manifold (.vtu, .msh, .mesh, or .npz with "
+                    "points and tets)")
+    preset: EnumProperty(
+        name="Preset", items=preset_items,
+        description="Built-in preset: a knot, link or solid with its domain and bundle choice")
+    domain: EnumProperty(
+        name="Domain", default="BOX",
+        description="Which 3-manifold the surface bounds",
+        items=[("SOLID", "Solid", "The solid bounded by the surface"),
+               ("BOX", "Complement in Box", "A box around the surface minus its inside"),
+               ("BALL", "Complement in Ball", "A ball around the surface minus its inside")])
+    resolution: EnumProperty(
+        name="Resolution", default="preview",
+        description="Tetrahedral mesh resolution of the domain (finer is slower)",
+        items=[("coarse", "Coarse", "Very coarse, unoptimized mesh: seconds"),
+               ("preview", "Preview", "Coarse unoptimized mesh for a quick look"),
+               ("default", "Default", "Optimized mesh of moderate size"),
+               ("fine", "Fine", "Fine optimized mesh: slow"),
+               ("custom", "Custom", "Use the relative edge length below")])
+    edge_length: FloatProperty(
+        name="Edge Length", default=0.05, min=0.005, max=0.5, precision=3, step=1,
+        description="Target tetrahedron edge length relative to the domain's bounding box "
+                    "diagonal (Custom resolution)")
+    use_preset_resolution: BoolProperty(
+        name="Preset Resolution", default=True,
+        description="Use the resolution stored in the preset instead of the value above")
+    order: EnumProperty(
+        name="Element Order", default="1",
+        description="Finite element order of the Laplacian",
+        items=[("1", "Linear (P1)", "Linear elements: fast"),
+               ("2", "Quadratic (P2)", "Quadratic elements: more accurate, slower")])
+    k: IntProperty(
+        name="Eigenpairs", default=10, min=1, max=100,
+        description="Number of lowest eigenpairs to compute")
+    eigen: IntProperty(
+        name="Eigen Index", default=0, min=0, max=99,
+        description="Which eigenfunction's zero set becomes the surface (0 = lowest)")
+    show_tube: BoolProperty(
+        name="Knot Tube", default=True,
+        description="Add the knot/link tube (or the obstacle surface) to the output collection")
+    show_box: BoolProperty(
+        name="Wire Box", default=True,
+        description="Add the domain's box as a wireframe to the output collection")
+
+    # results of the last Analyze (for the source named in analyzed_source)
+    analyzed: BoolProperty(
+        name="Analyzed", default=False, description="An Analyze result is shown below")
+    analyzed_source: StringProperty(
+        name="Analyzed Source", description="Source (object or preset) the results belong to")
+    h1_rank: IntProperty(name="H1 Rank", description="Rank of the free part of H_1(M; Z)")
+    h1_torsion: StringProperty(
+        name="H1 Torsion", description="Invariant factors of the torsion of H_1(M; Z)")
+    mesh_tets: IntProperty(name="Tetrahedra", description="Tetrahedra in the last mesh")
+    generators: CollectionProperty(
+        type=FLATBUNDLE_PG_generator,
+        description="Generators of H^1(M; Z2) with their holonomy choice")
+
+    # results of the last Compute
+    computed: BoolProperty(
+        name="Computed", default=False, description="A Compute result is shown below")
+    eigenvalues: CollectionProperty(
+        type=FLATBUNDLE_PG_eigenvalue, description="Eigenvalues of the last Compute")
+    euler_characteristic: IntProperty(
+        name="Euler Characteristic", description="Euler characteristic of the zero surface")
+    boundary_loops: IntProperty(
+        name="Boundary Loops", description="Number of boundary loops of the zero surface")
+    components: IntProperty(
+        name="Components", description="Connected components of the zero surface")
+    orientable: BoolProperty(
+        name="Orientable", description="Whether the zero surface is orientable")
+    genus: IntProperty(
+        name="Genus", description="Genus (orientable) or crosscap number (non-orientable)")
+    status: StringProperty(
+        name="Status", description="Message of the last run")
+
+
+CLASSES = (FLATBUNDLE_PG_generator, FLATBUNDLE_PG_eigenvalue, FLATBUNDLE_PG_settings)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Scene.flatbundle = PointerProperty(
+        type=FLATBUNDLE_PG_settings, name="Flat Bundle",
+        description="Flat Bundle settings and results")
+
+
+def unregister() -> None:
+    del bpy.types.Scene.flatbundle
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
+    _PRESET_ITEMS.clear()

@@ -1,0 +1,422 @@
+"""The Blender layer with the bpy module (issue 4, 'Must show').
+
+bpy is imported only through the ``blender`` / ``bpy_module`` fixtures (conftest), so the core
+tests never load it. In the bpy module INVOKE_DEFAULT runs execute() and timers never fire, so
+the child-process job runner is tested directly (start, poll, cancel).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.bpy
+
+
+def _has(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+needs_topology = pytest.mark.skipif(not _has("flatbundle.core.topology"),
+                                    reason="core/topology.py has not landed yet")
+needs_domains = pytest.mark.skipif(not _has("flatbundle.core.domains"),
+                                   reason="core/domains.py has not landed yet")
+needs_presets = pytest.mark.skipif(not _has("flatbundle.core.presets"),
+                                   reason="core/presets.py has not landed yet")
+
+ADDON_TYPES = ("FLATBUNDLE_OT_analyze", "FLATBUNDLE_OT_compute", "VIEW3D_PT_flatbundle")
+
+
+# ---------------------------------------------------------------- helpers
+
+
+@pytest.fixture(scope="module")
+def ring_file(tmp_path_factory):
+    """A box minus a square solid torus (structured, exact, no meshing): H_1 = Z."""
+    from flatbundle.core.mesh import save_mesh
+    from flatbundle.core.structured import box_mesh, carve_cells, square_ring_cells
+
+    path = tmp_path_factory.mktemp("ring") / "ring.npz"
+    save_mesh(carve_cells(box_mesh(9), 9, square_ring_cells(2, 6, 4)), path)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def ball_file(tmp_path_factory):
+    """A structured cube: H_1 = 0."""
+    from flatbundle.core.mesh import save_mesh
+    from flatbundle.core.structured import box_mesh
+
+    path = tmp_path_factory.mktemp("cube") / "cube.npz"
+    save_mesh(box_mesh(4), path)
+    return str(path)
+
+
+def scene_state(bpy) -> tuple:
+    """What a failed run must leave unchanged."""
+    return (sorted(o.name for o in bpy.data.objects), sorted(c.name for c in bpy.data.collections),
+            sorted(m.name for m in bpy.data.meshes), sorted(m.name for m in bpy.data.materials))
+
+
+def view3d_override(bpy) -> dict:
+    win = bpy.context.window_manager.windows[0]
+    area = next(a for a in win.screen.areas if a.type == "VIEW_3D")
+    return {"window": win, "area": area}
+
+
+def mesh_coords(obj) -> np.ndarray:
+    co = np.empty(len(obj.data.vertices) * 3)
+    obj.data.vertices.foreach_get("co", co)
+    return co
+
+
+def run_op(bpy, name: str):
+    """Call an operator and return (result set, error text or None)."""
+    op = getattr(bpy.ops.flatbundle, name)
+    try:
+        return op(), None
+    except RuntimeError as exc:
+        return None, str(exc)
+
+
+class Layout:
+    """A strict stand-in for bpy.types.UILayout: checks every prop, operator and icon name."""
+
+    def __init__(self, bpy, log):
+        self._bpy, self.log, self.enabled, self.active = bpy, log, True, True
+        self._icons = bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items
+
+    def _child(self, *a, **k):
+        return Layout(self._bpy, self.log)
+
+    row = column = box = grid_flow = split = _child
+
+    def _icon(self, icon):
+        assert icon == "NONE" or icon in self._icons, f"unknown icon {icon}"
+
+    def label(self, text="", icon="NONE", **_):
+        self._icon(icon)
+        self.log.append(("label", text))
+
+    def prop(self, data, name, icon="NONE", **_):
+        self._icon(icon)
+        assert name in data.bl_rna.properties, f"{data} has no property {name}"
+        self.log.append(("prop", name))
+
+    def operator(self, idname, icon="NONE", **_):
+        self._icon(icon)
+        mod, op = idname.split(".")
+        getattr(getattr(self._bpy.ops, mod), op).get_rna_type()  # raises if unknown
+        self.log.append(("operator", idname, self.enabled))
+
+
+def draw_panel(bpy) -> list:
+    log: list = []
+    panel_cls = bpy.types.VIEW3D_PT_flatbundle
+    fake = type("P", (), {"layout": Layout(bpy, log)})()
+    with bpy.context.temp_override(**view3d_override(bpy)):
+        panel_cls.draw(fake, bpy.context)
+    return log
+
+
+# ---------------------------------------------------------------- register / panel
+
+
+def test_register_unregister_leaves_nothing(bpy_module):
+    import flatbundle
+    from flatbundle.flatbundle_addon import _CLASSES, props
+
+    bpy = bpy_module
+    classes = (*_CLASSES, *props.CLASSES)
+    flatbundle.unregister()
+    try:
+        assert not hasattr(bpy.types.Scene, "flatbundle")
+        assert not any(cls.is_registered for cls in classes)
+        for name in ADDON_TYPES:
+            assert not hasattr(bpy.types, name), name
+        with pytest.raises((KeyError, AttributeError, RuntimeError)):
+            bpy.ops.flatbundle.compute.get_rna_type()
+    finally:
+        flatbundle.register()
+    assert all(cls.is_registered for cls in classes)
+    for name in ADDON_TYPES:
+        assert hasattr(bpy.types, name), name
+    assert bpy.ops.flatbundle.compute.get_rna_type().identifier == "FLATBUNDLE_OT_compute"
+    assert "UNDO" in bpy.types.FLATBUNDLE_OT_compute.bl_options
+
+
+def test_every_property_has_a_tooltip(blender):
+    from flatbundle.flatbundle_addon import props
+
+    for cls in props.CLASSES:
+        for prop in cls.bl_rna.properties:
+            if prop.identifier not in ("rna_type", "name"):
+                assert prop.description, f"{cls.__name__}.{prop.identifier} has no tooltip"
+
+
+def test_panel_draws_in_every_state(blender, ring_file):
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+
+    def ops_enabled(log):
+        return {e[1]: e[2] for e in log if e[0] == "operator"}
+
+    log = draw_panel(bpy)  # no active object
+    assert ops_enabled(log) == {"flatbundle.analyze": False, "flatbundle.compute": False}
+    assert any("no active object" in e[1] for e in log if e[0] == "label")
+
+    bpy.ops.object.empty_add()
+    log = draw_panel(bpy)
+    assert any("not a mesh" in e[1] for e in log if e[0] == "label")
+
+    bpy.ops.mesh.primitive_cube_add()
+    assert all(ops_enabled(draw_panel(bpy)).values())
+
+    s.source = "PRESET"
+    draw_panel(bpy)
+    s.source = "FILE"
+    log = draw_panel(bpy)
+    assert not any(ops_enabled(log).values())
+    s.mesh_path = ring_file
+    assert all(ops_enabled(draw_panel(bpy)).values())
+
+    # after an analysis with no Z2 generator: Compute is disabled and says why
+    s.analyzed, s.analyzed_source = True, "ring"
+    s.h1_rank, s.h1_torsion = 0, ""
+    log = draw_panel(bpy)
+    assert ops_enabled(log)["flatbundle.compute"] is False
+    assert any("no nontrivial real bundle" in e[1] for e in log if e[0] == "label")
+
+    # with generators, torsion and a finished Compute
+    s.h1_rank, s.h1_torsion = 1, "Z2"
+    g = s.generators.add()
+    g.label = "flip around component 1"
+    s.computed = True
+    s.eigenvalues.add().value = 1.5
+    s.orientable, s.genus, s.euler_characteristic, s.boundary_loops = False, 1, 0, 1
+    log = draw_panel(bpy)
+    assert ("prop", "flip") in log
+    texts = " ".join(e[1] for e in log if e[0] == "label")
+    assert "H1 = Z^1 + Z2" in texts and "non-orientable" in texts and "1.5" in texts
+
+
+# ---------------------------------------------------------------- bad input
+
+
+def _object_source(bpy):
+    bpy.context.scene.flatbundle.source = "OBJECT"
+
+
+def _nonmanifold(bpy):
+    me = bpy.data.meshes.new("fin")
+    me.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1)], [],
+                   [(0, 1, 2), (0, 1, 3), (0, 1, 4)])
+    obj = bpy.data.objects.new("fin", me)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+
+
+BAD_INPUTS = {
+    "no active object": (lambda bpy: None, "no active object"),
+    "non-mesh object": (lambda bpy: bpy.ops.object.camera_add(), "not a mesh"),
+    "open mesh": (lambda bpy: bpy.ops.mesh.primitive_plane_add(), "is open"),
+    "non-manifold mesh": (_nonmanifold, "not manifold"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
+def test_bad_input_reports_and_leaves_scene_unchanged(blender, case):
+    bpy = blender
+    make, expect = BAD_INPUTS[case]
+    _object_source(bpy)
+    make(bpy)
+    before = scene_state(bpy)
+    for name in ("compute", "analyze"):
+        result, err = run_op(bpy, name)
+        assert result is None and err is not None
+        assert expect in err, err
+        assert err.count(". ") == 0 or len(err) < 200  # one sentence
+    assert scene_state(bpy) == before
+
+
+@needs_topology
+def test_b1_zero_reports_clearly(blender, ball_file):
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.mesh_path, s.k = "FILE", ball_file, 4
+    before = scene_state(bpy)
+    result, err = run_op(bpy, "compute")
+    assert result is None and "H^1(M; Z2) = 0" in err
+    assert scene_state(bpy) == before
+    assert bpy.ops.flatbundle.analyze() == {"FINISHED"}
+    assert s.analyzed and s.h1_rank == 0 and len(s.generators) == 0
+    assert not bpy.ops.flatbundle.compute.poll()  # disabled, with the reason in the panel
+    assert scene_state(bpy) == before
+
+
+@needs_domains
+@needs_topology
+def test_object_with_b1_zero_reports_clearly(blender):
+    bpy = blender
+    bpy.ops.mesh.primitive_cube_add()
+    s = bpy.context.scene.flatbundle
+    s.source, s.domain, s.resolution, s.k = "OBJECT", "SOLID", "coarse", 4
+    before = scene_state(bpy)
+    result, err = run_op(bpy, "compute")
+    assert result is None and "H^1(M; Z2) = 0" in err, err
+    assert scene_state(bpy) == before
+
+
+# ---------------------------------------------------------------- runs that add objects
+
+
+def check_surface_output(bpy, source: str) -> object:
+    from flatbundle.flatbundle_addon.output import find_output
+
+    coll = find_output(source)
+    assert coll is not None
+    surfaces = [o for o in coll.objects if "surface" in o.name]
+    assert len(surfaces) == 1
+    surf = surfaces[0]
+    assert source in surf.name and len(surf.data.polygons) > 0
+    mat = surf.active_material
+    assert mat is not None and mat.node_tree is not None
+    links = {(lk.from_node.bl_idname, lk.from_socket.name, lk.to_node.bl_idname)
+             for lk in mat.node_tree.links}
+    assert ("ShaderNodeNewGeometry", "Backfacing", "ShaderNodeMixShader") in links
+    front, back = (mat.node_tree.nodes[n].inputs["Base Color"].default_value[:]
+                   for n in ("Front", "Back"))
+    assert front != back
+    assert all(p.use_smooth for p in surf.data.polygons[:10])
+    return surf
+
+
+@needs_topology
+def test_compute_on_mesh_file_builds_output_and_undo_removes_it(blender, ring_file):
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.mesh_path, s.k = "FILE", ring_file, 4
+    with bpy.context.temp_override(**view3d_override(bpy)):
+        assert bpy.ops.flatbundle.analyze() == {"FINISHED"}
+        assert s.h1_rank == 1 and len(s.generators) == 1
+        before = scene_state(bpy)
+        bpy.ops.ed.undo_push(message="before compute")
+        assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="after compute")
+        surf = check_surface_output(bpy, "ring")
+        assert len(s.eigenvalues) == 4 and s.eigenvalues[0].value > 0.5
+        assert s.components == 1 and s.euler_characteristic in (0, 1) and s.orientable
+        assert "box" in {o.name.split()[-1] for o in surf.users_collection[0].objects}
+
+        # re-running replaces this source's previous output
+        assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="after rerun")
+        assert sum(c.get("flatbundle_source") == "ring" for c in bpy.data.collections) == 1
+        bpy.ops.ed.undo()
+        bpy.ops.ed.undo()
+    assert scene_state(bpy) == before
+    assert bpy.context.scene.flatbundle.computed is False
+
+
+@needs_domains
+@needs_topology
+def test_compute_on_user_torus_in_box(blender):
+    bpy = blender
+    bpy.ops.mesh.primitive_torus_add(major_segments=24, minor_segments=8, major_radius=1.0,
+                                     minor_radius=0.3)
+    src = bpy.context.active_object
+    src_name, coords = src.name, mesh_coords(src)
+    matrix = [list(r) for r in src.matrix_world]
+    s = bpy.context.scene.flatbundle
+    s.source, s.domain, s.resolution, s.k = "OBJECT", "BOX", "coarse", 4
+    with bpy.context.temp_override(**view3d_override(bpy)):
+        before = scene_state(bpy)
+        bpy.ops.ed.undo_push(message="before")
+        assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+        bpy.ops.ed.undo_push(message="after")
+        check_surface_output(bpy, src_name)
+        assert s.h1_rank == 1 and s.boundary_loops >= 1 and s.euler_characteristic in (0, 1)
+        src = bpy.data.objects[src_name]
+        assert np.array_equal(mesh_coords(src), coords)
+        assert [list(r) for r in src.matrix_world] == matrix and not src.modifiers
+        bpy.ops.ed.undo()
+    assert scene_state(bpy) == before
+
+
+@needs_presets
+@needs_topology
+def test_compute_on_preset(blender):
+    from flatbundle.core.presets import list_presets
+
+    bpy = blender
+    names = [p if isinstance(p, str) else getattr(p, "name", None) or p["name"]
+             for p in list_presets()]
+    assert "unknot" in names
+    s = bpy.context.scene.flatbundle
+    s.source, s.preset, s.k = "PRESET", "unknot", 4
+    s.use_preset_resolution = False
+    s.resolution = "coarse"
+    assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+    check_surface_output(bpy, "unknot")
+    assert s.boundary_loops >= 1
+
+
+# ---------------------------------------------------------------- the child-process runner
+
+
+@needs_topology
+def test_job_runner_runs_in_a_child_process(ring_file):
+    from flatbundle.flatbundle_addon.runner import JobRunner
+
+    job = JobRunner({"action": "compute", "source": {"kind": "mesh", "path": ring_file},
+                     "k": 4}).start()
+    try:
+        stages = set()
+        deadline = time.monotonic() + 60
+        while not job.poll():
+            stages.add(job.stage)
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert job.error is None, job.error
+        summary, arrays = job.result()
+        assert summary["topology"]["h1"]["rank"] == 1
+        assert arrays["surface_triangles"].shape[1] == 3 and len(arrays["surface_vertices"])
+        assert job.fraction == 1.0 and job.stage == "done"
+    finally:
+        job.cleanup()
+    assert not job.workdir.exists()
+
+
+def test_job_runner_reports_bad_input_in_one_sentence(tmp_path):
+    from flatbundle.flatbundle_addon.runner import JobRunner
+
+    job = JobRunner({"action": "compute",
+                     "source": {"kind": "mesh", "path": str(tmp_path / "missing.npz")}}).start()
+    try:
+        assert job.wait(60)
+        assert job.error and "\n" not in job.error
+        assert job.process.returncode == 2
+    finally:
+        job.cleanup()
+
+
+def test_job_runner_cancel_leaves_no_process(ring_file):
+    from flatbundle.flatbundle_addon.runner import JobRunner
+
+    job = JobRunner({"action": "compute", "source": {"kind": "mesh", "path": ring_file},
+                     "k": 4}).start()
+    pid = job.process.pid
+    time.sleep(0.3)
+    job.cancel()
+    assert job.done and job.cancelled and job.process.poll() is not None
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+    assert not (job.workdir / "result.json").exists()
+    job.cleanup()
