@@ -1,0 +1,99 @@
+"""fTetWild settings on the trefoil complement (preset `trefoil`): seconds, tets, quality and
+the first eigenvalue of the nontrivial real bundle (P1) when the spectrum module is present.
+
+Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_meshing.py [--threads 2] [--quick]
+[--preset trefoil] [--levels]``. Meshing is not cached here. ``--levels`` times the named
+resolutions (coarse, preview, default, fine) instead of the settings grid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from flatbundle.core import domains as dm
+from flatbundle.core import knots as kn
+from flatbundle.core import presets as ps
+
+GRID = [  # (edge_length_fac, num_opt_iter, stop_energy)
+    (0.05, 2, 10.0), (0.05, 5, 20.0), (0.05, 20, 10.0), (0.05, 80, 10.0),
+    (0.035, 2, 10.0), (0.035, 5, 20.0), (0.035, 20, 10.0),
+    (0.025, 5, 20.0),
+]
+QUICK = [(0.05, 2, 10.0), (0.05, 5, 20.0), (0.035, 5, 20.0)]
+
+
+def first_eigenvalue(mesh) -> float | None:
+    """λ1 of the Z2 bundle flipping around the knot's meridian (P1), or None if the
+    topology / bundle / spectrum modules are not available yet."""
+    try:
+        from flatbundle.core.bundle import make_bundle, z2_phase
+        from flatbundle.core.spectrum import compute_spectrum
+        from flatbundle.core.topology import compute_topology
+    except ImportError:
+        return None
+    topo = compute_topology(mesh)
+    b = make_bundle(mesh, z2_phase(topo.z2_cocycles, [1] * topo.z2_cocycles.shape[0]))
+    return float(compute_spectrum(mesh, b, order=1, k=2).eigenvalues[0])
+
+
+def surface_of(preset: ps.Preset) -> tuple[np.ndarray, np.ndarray]:
+    d = preset.domain
+    cs = ps.preset_curves(d)
+    tubes = [kn.tube_surface(c, d["tube_radius"], d.get("segments", 12)) for c in cs]
+    return tubes
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="trefoil")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--levels", action="store_true")
+    ap.add_argument("--no-eigen", action="store_true")
+    a = ap.parse_args()
+    p = ps.load_preset(a.preset)
+    print(f"preset {p.name}, {a.threads} fTetWild threads")
+    hdr = (f"{'setting':28s} {'sec':>6s} {'tets':>7s} {'mindih':>7s} {'rr_min':>7s} "
+           f"{'rr_mean':>7s} {'rr<0.1':>6s} {'volerr':>8s} {'lambda1':>9s}")
+    print(hdr)
+    if a.levels:
+        rows = [(lvl, None) for lvl in dm.RESOLUTIONS]
+    else:
+        rows = [(None, g) for g in (QUICK if a.quick else GRID)]
+    for lvl, g in rows:
+        if lvl is not None:
+            label = lvl
+            t0 = time.perf_counter()
+            d = ps.build_preset_domain(p, resolution=lvl, use_cache=False, num_threads=a.threads)
+        else:
+            fac, it, se = g
+            label = f"fac={fac} iter={it} E={se:g}"
+            params = {"edge_length_fac": fac * p.mesh_scale, "optimize": True,
+                      "num_opt_iter": it, "stop_energy": se, "num_threads": a.threads}
+            t0 = time.perf_counter()
+            try:
+                d = dm.link_complement(ps.preset_curves(p.domain), p.domain["tube_radius"],
+                                       p.domain.get("segments", 12),
+                                       container=p.domain.get("container", "box"),
+                                       resolution=params, use_cache=False,
+                                       **{k: p.domain[k] for k in ("margin", "margin_abs")
+                                          if k in p.domain})
+            except Exception as exc:  # report and continue the grid
+                print(f"{label:28s} failed: {exc}")
+                continue
+        sec = time.perf_counter() - t0
+        q = dm.mesh_quality(d.mesh)
+        s = d.summary()
+        lam = None if a.no_eigen else first_eigenvalue(d.mesh)
+        lam_s = f"{lam:9.5f}" if lam is not None else f"{'-':>9s}"
+        print(f"{label:28s} {sec:6.1f} {d.mesh.n_tets:7d} {q['min_dihedral_deg']:7.2f} "
+              f"{q['radius_ratio_min']:7.4f} {q['radius_ratio_mean']:7.3f} "
+              f"{q['n_radius_ratio_below_0.1']:6d} {s['volume_rel_error']:8.1e} {lam_s}",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,562 @@
+"""Domains (stage 0): solids, complements in a box or a ball, knot and link complements.
+
+Every domain is meshed by fTetWild (:mod:`.tetwild`) from one triangle surface. fTetWild keeps
+the tets whose winding number w.r.t. the input exceeds 1/2, so the complement of closed
+surfaces ``S_i`` inside a container ``C`` (box or ball) is meshed from ``C`` (outward) together
+with every ``S_i`` reversed (inward): inside ``S_i`` the winding number is 1 − 1 = 0.
+
+The result is validated (:func:`validate_domain_mesh`): a connected 3-manifold with boundary
+(``TetMesh.from_arrays``), the expected number of boundary components (container + one per
+obstacle component, or the solid's surface components), and the volume within 1 % of
+``vol(C) − Σ vol(S_i)`` (or ``vol(S)`` for a solid), using the input surfaces' enclosed volumes.
+
+Meshes are cached by a SHA-256 of the input surface and the meshing parameters in
+``$FLATBUNDLE_CACHE`` (default ``~/.cache/flatbundle``) / ``meshes``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import knots as kn
+from .mesh import MeshError, TetMesh
+
+CACHE_VERSION = "domains-1"
+
+#: named mesh resolutions: fTetWild parameters (chosen by benchmarks/bench_meshing.py)
+RESOLUTIONS: dict[str, dict] = {
+    # measured on the trefoil complement (benchmarks/bench_meshing.py, 2 threads, shared box):
+    # 2 optimization passes leave slivers (min dihedral 0.1°), 5 passes at stop energy 20 give
+    # min dihedral ~17° at fac 0.05 (23k tets, 11 s); optimize=False leaves flat tets.
+    "coarse": {"edge_length_fac": 0.08, "optimize": True, "num_opt_iter": 3},
+    "preview": {"edge_length_fac": 0.05, "optimize": True, "num_opt_iter": 5,
+                "stop_energy": 20.0},
+    "default": {"edge_length_fac": 0.035, "optimize": True, "num_opt_iter": 20,
+                "stop_energy": 10.0},
+    "fine": {"edge_length_fac": 0.025, "optimize": True, "num_opt_iter": 20,
+             "stop_energy": 10.0},
+}
+_MESH_KEYS = ("edge_length_fac", "edge_length_abs", "optimize", "stop_energy", "num_opt_iter",
+              "epsilon", "simplify", "coarsen")
+
+
+def mesh_params(resolution: str | dict | None = None, **overrides) -> dict:
+    """fTetWild parameters for a named resolution (``RESOLUTIONS``) or an explicit dict."""
+    if resolution is None:
+        resolution = "default"
+    if isinstance(resolution, str):
+        if resolution not in RESOLUTIONS:
+            raise MeshError(f"unknown resolution {resolution!r}; use one of "
+                            f"{', '.join(RESOLUTIONS)}")
+        p = dict(RESOLUTIONS[resolution])
+    else:
+        p = dict(resolution)
+    p.update({k: v for k, v in overrides.items() if v is not None})
+    bad = set(p) - set(_MESH_KEYS) - {"num_threads"}
+    if bad:
+        raise MeshError(f"unknown meshing parameters {sorted(bad)}; known: {list(_MESH_KEYS)}")
+    return p
+
+
+# ---------------------------------------------------------------------- the result
+@dataclass(frozen=True, eq=False)
+class Domain:
+    """A meshed domain and what it was made from.
+
+    ``loops`` are closed polylines in the domain, one per named generator: for knot / link
+    complements the meridian of each component (a class "flips around component i" when its
+    holonomy around loop i is −1); for solids, loops around each handle when known.
+    """
+
+    mesh: TetMesh
+    kind: str  #: "solid", "box-complement" or "ball-complement"
+    surfaces: list[tuple[np.ndarray, np.ndarray]]  #: obstacle / solid surfaces (V, F), outward
+    curves: list[np.ndarray] = field(default_factory=list)  #: knot / link components
+    tube_radius: float | None = None
+    box: tuple[np.ndarray, np.ndarray] | None = None  #: (lo, hi)
+    ball: tuple[np.ndarray, float] | None = None  #: (center, radius)
+    loops: list[np.ndarray] = field(default_factory=list)  #: one closed polyline per generator
+    component_names: list[str] = field(default_factory=list)
+    expected_volume: float = float("nan")
+    params: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)  #: seconds, cached, cache_file
+
+    @property
+    def meridians(self) -> list[np.ndarray]:
+        """Alias of ``loops`` (meridians for knot and link complements)."""
+        return self.loops
+
+    def summary(self) -> dict:
+        """JSON-ready description: mesh counts, quality, volume check, names, timings."""
+        q = mesh_quality(self.mesh)
+        vol = float(self.mesh.euclidean_volumes.sum())
+        return {
+            "kind": self.kind,
+            "mesh": self.mesh.summary(),
+            "quality": q,
+            "volume": vol,
+            "expected_volume": self.expected_volume,
+            "volume_rel_error": abs(vol - self.expected_volume) / self.expected_volume,
+            "components": list(self.component_names),
+            "n_loops": len(self.loops),
+            "tube_radius": self.tube_radius,
+            "box": None if self.box is None else [np.asarray(b).tolist() for b in self.box],
+            "ball": None if self.ball is None else [np.asarray(self.ball[0]).tolist(),
+                                                    float(self.ball[1])],
+            "mesh_params": dict(self.params),
+            **{k: v for k, v in self.info.items()},
+        }
+
+
+# ---------------------------------------------------------------------- simple surfaces
+def box_surface(lo: Sequence[float], hi: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """The 12-triangle boundary of the box [lo, hi], outward oriented."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=float)
+    V = lo + c * (hi - lo)
+    F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+    if kn.enclosed_volume(V, F) < 0:
+        F = F[:, [0, 2, 1]]
+    return V, F
+
+
+def sphere_surface(center: Sequence[float], radius: float,
+                   subdivisions: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Icosphere (20·4^s triangles) of the given radius, outward oriented."""
+    g = (1 + 5**0.5) / 2
+    V = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g],
+                  [0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]],
+                 dtype=float)
+    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    for _ in range(subdivisions):
+        e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+        ue, inv = np.unique(e, axis=0, return_inverse=True)
+        inv = inv.ravel().reshape(3, -1).T + len(V)
+        V = np.vstack([V, 0.5 * (V[ue[:, 0]] + V[ue[:, 1]])])
+        a, b, c = F.T
+        ab, bc, ca = inv.T
+        F = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
+                            np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+    V = V / np.linalg.norm(V, axis=1, keepdims=True) * radius + np.asarray(center, float)
+    if kn.enclosed_volume(V, F) < 0:
+        F = F[:, [0, 2, 1]]
+    return V, F
+
+
+def voxel_surface(occupied: np.ndarray, size: float = 1.0,
+                  origin: Sequence[float] = (0, 0, 0)) -> tuple[np.ndarray, np.ndarray]:
+    """Outward boundary surface of a union of grid cubes (``occupied`` (nx,ny,nz) bool, cubes
+    of edge ``size``). Watertight; manifold as long as no two cubes touch only along an edge
+    or a corner."""
+    occ = np.pad(np.asarray(occupied, bool), 1)
+    shape = np.array(occ.shape) + 1
+    quads = []
+    # unit cube corner offsets of the face normal to axis a at the +side
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        diff = occ[tuple(slice(1, None) if k == a else slice(None) for k in range(3))].astype(
+            np.int8) - occ[tuple(slice(None, -1) if k == a else slice(None)
+                                 for k in range(3))].astype(np.int8)
+        for sign in (-1, 1):  # -1: occupied below (normal +a); +1: occupied above (normal -a)
+            idx = np.argwhere(diff == sign)
+            if idx.size == 0:
+                continue
+            base = idx.copy()
+            base[:, a] += 1
+            eb, ec = np.eye(3, dtype=np.int64)[b], np.eye(3, dtype=np.int64)[c]
+            q = np.stack([base, base + eb, base + eb + ec, base + ec], 1)  # normal +a
+            if sign == 1:
+                q = q[:, ::-1]
+            quads.append(q)
+    Q = np.concatenate(quads)  # (k,4,3) lattice points
+    key = (Q[..., 0] * shape[1] + Q[..., 1]) * shape[2] + Q[..., 2]
+    uk, inv = np.unique(key.ravel(), return_inverse=True)
+    inv = inv.reshape(-1, 4)
+    P = np.stack([uk // (shape[1] * shape[2]), (uk // shape[2]) % shape[1], uk % shape[2]], 1)
+    V = (P - 1) * size + np.asarray(origin, float)
+    F = np.concatenate([inv[:, [0, 1, 2]], inv[:, [0, 2, 3]]])
+    if kn.enclosed_volume(V, F) < 0:
+        F = F[:, [0, 2, 1]]
+    return V, F
+
+
+# ---------------------------------------------------------------------- surface checks
+def _edges_of(F: np.ndarray) -> np.ndarray:
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+
+
+def surface_components(F: np.ndarray, n_vertices: int) -> tuple[int, np.ndarray]:
+    """Connected components of a triangle surface (through shared vertices): count, labels
+    per face."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = _edges_of(F)
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
+    n, lab = connected_components(g, directed=False)
+    used = np.unique(F)
+    relabel = -np.ones(n, dtype=np.int64)
+    u = np.unique(lab[used])
+    relabel[u] = np.arange(len(u))
+    return len(u), relabel[lab[F[:, 0]]]
+
+
+def check_closed_surface(V: np.ndarray, F: np.ndarray, what: str = "surface") -> None:
+    """Raise :class:`MeshError` unless (V, F) is a closed, consistently oriented, manifold
+    triangle surface with finite coordinates and non-degenerate triangles."""
+    V = np.asarray(V, float)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) < 4:
+        raise MeshError(f"{what}: need V (n,3) and at least 4 triangles F (k,3), got "
+                        f"{V.shape}, {F.shape}")
+    if F.min() < 0 or F.max() >= len(V):
+        raise MeshError(f"{what}: triangle vertex index out of range")
+    if not np.isfinite(V).all():
+        raise MeshError(f"{what}: coordinates contain NaN or infinity")
+    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    scale = float(np.ptp(V, axis=0).max()) or 1.0
+    if (area2 <= 1e-14 * scale**2).any():
+        bad = np.flatnonzero(area2 <= 1e-14 * scale**2)
+        raise MeshError(f"{what}: {len(bad)} degenerate (zero-area) triangles, e.g. triangle "
+                        f"{int(bad[0])}; clean the surface")
+    e = _edges_of(F).astype(np.int64)
+    n = len(V)
+    key_dir = e[:, 0] * n + e[:, 1]
+    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+    uk, cnt = np.unique(key, return_counts=True)
+    if (cnt == 1).any():
+        k = uk[cnt == 1]
+        raise MeshError(f"{what} is open: {len(k)} edges lie in only one triangle (e.g. edge "
+                        f"{[int(k[0] // n), int(k[0] % n)]} at "
+                        f"{np.round(V[k[0] // n], 4).tolist()}); close the holes "
+                        "(make it watertight)")
+    if (cnt > 2).any():
+        k = uk[cnt > 2]
+        raise MeshError(f"{what} is non-manifold: {len(k)} edges lie in more than two triangles "
+                        f"(e.g. at {np.round(V[k[0] // n], 4).tolist()})")
+    ud, cd = np.unique(key_dir, return_counts=True)
+    if (cd > 1).any():
+        k = ud[cd > 1]
+        raise MeshError(f"{what} is not consistently oriented: {len(k)} edges are used twice in "
+                        f"the same direction (e.g. at {np.round(V[k[0] // n], 4).tolist()}); "
+                        "fix the normals")
+
+
+def check_self_intersection(V: np.ndarray, F: np.ndarray, what: str = "surface") -> None:
+    """Raise :class:`MeshError` if two triangles without a common vertex intersect.
+
+    Candidate pairs come from a k-d tree on triangle centroids (within the sum of circumradii);
+    each edge of one triangle is tested against the other triangle (Möller–Trumbore)."""
+    V = np.asarray(V, float)
+    F = np.asarray(F, np.int64)
+    C = V[F].mean(axis=1)
+    rad = np.linalg.norm(V[F] - C[:, None, :], axis=2).max(axis=1)
+    pairs = cKDTree(C).query_pairs(2 * rad.max(), output_type="ndarray")
+    if len(pairs) == 0:
+        return
+    i, j = pairs[:, 0], pairs[:, 1]
+    near = np.linalg.norm(C[i] - C[j], axis=1) <= rad[i] + rad[j]
+    i, j = i[near], j[near]
+    share = (F[i][:, :, None] == F[j][:, None, :]).any(axis=(1, 2))
+    i, j = i[~share], j[~share]
+    if len(i) == 0:
+        return
+    hit = np.zeros(len(i), dtype=bool)
+    for a, b in ((i, j), (j, i)):
+        for k in range(3):
+            p, q = V[F[a, k]], V[F[a, (k + 1) % 3]]
+            hit |= _segment_hits_triangle(p, q, V[F[b, 0]], V[F[b, 1]], V[F[b, 2]])
+    if hit.any():
+        k = int(np.flatnonzero(hit)[0])
+        raise MeshError(f"{what} intersects itself: triangles {int(i[k])} and {int(j[k])} cross "
+                        f"near {np.round(C[i[k]], 4).tolist()} ({int(hit.sum())} crossing pairs)")
+
+
+def _segment_hits_triangle(p, q, a, b, c, eps: float = 1e-12) -> np.ndarray:
+    d = q - p
+    e1, e2 = b - a, c - a
+    h = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, h)
+    ok = np.abs(det) > eps * (np.linalg.norm(d, axis=1) * np.linalg.norm(e1, axis=1)
+                              * np.linalg.norm(e2, axis=1) + 1e-300)
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = p - a
+    u = inv * np.einsum("ij,ij->i", s, h)
+    qv = np.cross(s, e1)
+    v = inv * np.einsum("ij,ij->i", d, qv)
+    t = inv * np.einsum("ij,ij->i", e2, qv)
+    tol = 1e-9
+    return ok & (u >= -tol) & (v >= -tol) & (u + v <= 1 + tol) & (t >= tol) & (t <= 1 - tol)
+
+
+def _check_input_surface(V, F, what: str) -> float:
+    check_closed_surface(V, F, what)
+    vol = kn.enclosed_volume(np.asarray(V, float), np.asarray(F))
+    scale = float(np.ptp(np.asarray(V, float), axis=0).max())
+    if abs(vol) <= 1e-9 * scale**3:
+        raise MeshError(f"{what} encloses zero volume (flat or folded onto itself)")
+    return vol
+
+
+# ---------------------------------------------------------------------- cache
+def cache_dir() -> Path:
+    """``$FLATBUNDLE_CACHE`` or ``~/.cache/flatbundle`` (the mesh cache lives in meshes/)."""
+    env = os.environ.get("FLATBUNDLE_CACHE")
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "flatbundle"
+
+
+def _cache_key(V: np.ndarray, F: np.ndarray, params: dict) -> str:
+    h = hashlib.sha256()
+    h.update(CACHE_VERSION.encode())
+    h.update(json.dumps({k: params[k] for k in sorted(params) if k != "num_threads"},
+                        sort_keys=True, default=float).encode())
+    h.update(np.ascontiguousarray(np.round(V, 12), dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(F, dtype=np.int64).tobytes())
+    return h.hexdigest()[:32]
+
+
+def _tetrahedralize_cached(V, F, params: dict, use_cache: bool, info: dict):
+    from .tetwild import tetrahedralize_surface
+
+    key = _cache_key(V, F, params)
+    path = cache_dir() / "meshes" / f"{key}.npz"
+    info["cache_file"] = str(path)
+    if use_cache and path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                info.update(cached=True, seconds=0.0, tetwild_seconds=float(z["seconds"]))
+                return z["points"], z["tets"]
+        except (OSError, KeyError, ValueError):
+            pass  # a broken cache file is remeshed and overwritten
+    st: dict = {}
+    kw = {k: v for k, v in params.items() if k in _MESH_KEYS or k == "num_threads"}
+    pts, tets = tetrahedralize_surface(V, F, stats=st, **kw)
+    info.update(cached=False, seconds=st["seconds"], tetwild_seconds=st["seconds"])
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+        np.savez_compressed(tmp, points=pts, tets=tets, seconds=st["seconds"])
+        os.replace(tmp, path)
+    return pts, tets
+
+
+# ---------------------------------------------------------------------- validation
+def validate_domain_mesh(points: np.ndarray, tets: np.ndarray, n_boundary: int,
+                         expected_volume: float, rtol: float = 0.01,
+                         name: str = "") -> TetMesh:
+    """Build the :class:`TetMesh` and check: a connected 3-manifold, ``n_boundary`` boundary
+    components, and volume within ``rtol`` of ``expected_volume``."""
+    mesh = TetMesh.from_arrays(points, tets, name=name)
+    if mesh.n_components != 1:
+        raise MeshError(f"the meshed domain has {mesh.n_components} connected pieces, expected "
+                        "one: an obstacle may cut the container, or the mesh is too coarse")
+    if mesh.n_boundary_components != n_boundary:
+        raise MeshError(f"the meshed domain has {mesh.n_boundary_components} boundary "
+                        f"components, expected {n_boundary}: the mesh is too coarse for the "
+                        "thinnest gap or tube (use a finer resolution)")
+    vol = float(mesh.euclidean_volumes.sum())
+    err = abs(vol - expected_volume) / abs(expected_volume)
+    if err > rtol:
+        raise MeshError(f"meshed volume {vol:.6g} differs from the expected {expected_volume:.6g} "
+                        f"by {100 * err:.2f} % (> {100 * rtol:g} %): the mesh does not follow the "
+                        "input surface; use a finer resolution")
+    return mesh
+
+
+def mesh_quality(mesh: TetMesh) -> dict:
+    """Minimum dihedral angle (degrees) and radius ratio 3·r_in/r_circ (1 = regular tet):
+    min, mean, and the count of tets with ratio < 0.1."""
+    X = mesh.corners
+    faces = [(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)]  # face i is opposite vertex i
+    nrm, area = [], []
+    for i, f in enumerate(faces):
+        n = np.cross(X[:, f[1]] - X[:, f[0]], X[:, f[2]] - X[:, f[0]])
+        ln = np.linalg.norm(n, axis=1)
+        n = n / ln[:, None]
+        out = np.sign(np.einsum("ij,ij->i", n, X[:, f[0]] - X[:, i]))  # away from vertex i
+        nrm.append(n * out[:, None])
+        area.append(ln / 2)
+    area = np.stack(area, 1)
+    angs = []  # interior dihedral at edge (a,b) = π − angle between outward normals of c, d
+    for c in range(4):
+        for d in range(c + 1, 4):
+            cosv = np.clip(np.einsum("ij,ij->i", nrm[c], nrm[d]), -1, 1)
+            angs.append(180.0 - np.degrees(np.arccos(cosv)))
+    dih = np.stack(angs, 1)
+    vol = np.abs(mesh.euclidean_volumes)
+    r_in = 3 * vol / area.sum(1)
+    # circumradius: |a|²(b×c)+|b|²(c×a)+|c|²(a×b) / (12 V)
+    a, b, c = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]
+    num = ((a * a).sum(1)[:, None] * np.cross(b, c) + (b * b).sum(1)[:, None] * np.cross(c, a)
+           + (c * c).sum(1)[:, None] * np.cross(a, b))
+    R = np.linalg.norm(num, axis=1) / (12 * vol)
+    rr = 3 * r_in / R
+    return {"min_dihedral_deg": float(dih.min()), "max_dihedral_deg": float(dih.max()),
+            "radius_ratio_min": float(rr.min()), "radius_ratio_mean": float(rr.mean()),
+            "n_radius_ratio_below_0.1": int((rr < 0.1).sum())}
+
+
+# ---------------------------------------------------------------------- domains
+def _finish(V, F, n_boundary, expected_volume, params, use_cache, name):
+    info: dict = {}
+    t0 = time.perf_counter()
+    pts, tets = _tetrahedralize_cached(V, F, params, use_cache, info)
+    mesh = validate_domain_mesh(pts, tets, n_boundary, expected_volume, name=name)
+    info["total_seconds"] = time.perf_counter() - t0
+    return mesh, info
+
+
+def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = None,
+                 use_cache: bool = True, name: str = "solid",
+                 loops: Sequence[np.ndarray] = (), component_names: Sequence[str] = (),
+                 **overrides) -> Domain:
+    """The solid bounded by a closed, outward oriented surface (V, F)."""
+    V = np.asarray(V, float)
+    F = np.asarray(F, np.int64)
+    vol = _check_input_surface(V, F, "the solid's surface")
+    if vol < 0:
+        F = F[:, [0, 2, 1]]
+        vol = -vol
+    check_self_intersection(V, F, "the solid's surface")
+    nb, _ = surface_components(F, len(V))
+    params = mesh_params(resolution, **overrides)
+    mesh, info = _finish(V, F, nb, vol, params, use_cache, name)
+    return Domain(mesh=mesh, kind="solid", surfaces=[(V, F)], loops=list(loops),
+                  component_names=list(component_names), expected_volume=vol,
+                  params=params, info=info)
+
+
+def _obstacles(surfaces) -> tuple[np.ndarray, np.ndarray, float, int]:
+    Vs, Fs, off, vol, nb = [], [], 0, 0.0, 0
+    for k, (V, F) in enumerate(surfaces):
+        V = np.asarray(V, float)
+        F = np.asarray(F, np.int64)
+        v = _check_input_surface(V, F, f"surface {k}")
+        if v < 0:
+            F = F[:, [0, 2, 1]]
+        vol += abs(v)
+        nb += surface_components(F, len(V))[0]
+        Vs.append(V)
+        Fs.append(F + off)
+        off += len(V)
+    V, F = np.concatenate(Vs), np.concatenate(Fs)
+    check_self_intersection(V, F, "the inner surfaces")
+    return V, F, vol, nb
+
+
+def _complement(outer, surfaces, kind, resolution, use_cache, name, overrides, **extra):
+    Vi, Fi, vol_in, nb_in = _obstacles(surfaces)
+    Vo, Fo = outer
+    V = np.concatenate([Vo, Vi])
+    F = np.concatenate([Fo, Fi[:, [0, 2, 1]] + len(Vo)])  # inner shells reversed
+    expected = kn.enclosed_volume(Vo, Fo) - vol_in
+    params = mesh_params(resolution, **overrides)
+    mesh, info = _finish(V, F, 1 + nb_in, expected, params, use_cache, name)
+    return Domain(mesh=mesh, kind=kind, surfaces=[(np.asarray(a, float), np.asarray(b))
+                                                  for a, b in surfaces],
+                  expected_volume=expected, params=params, info=info, **extra)
+
+
+def _bounds(surfaces) -> tuple[np.ndarray, np.ndarray]:
+    P = np.concatenate([np.asarray(V, float) for V, _ in surfaces])
+    return P.min(0), P.max(0)
+
+
+def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
+                      margin: float = 0.25, margin_abs: float | None = None,
+                      box: tuple[Sequence[float], Sequence[float]] | None = None,
+                      resolution: str | dict | None = None, use_cache: bool = True,
+                      name: str = "complement", **kw) -> Domain:
+    """Complement of closed surfaces in a box: the given ``box`` = (lo, hi), or the surfaces'
+    bounding box grown by ``margin_abs`` or by ``margin`` × its largest side on every side."""
+    lo, hi = _bounds(surfaces)
+    if box is None:
+        m = margin_abs if margin_abs is not None else margin * float((hi - lo).max())
+        if m <= 0:
+            raise MeshError(f"box margin must be positive, got {m}")
+        blo, bhi = lo - m, hi + m
+    else:
+        blo, bhi = np.asarray(box[0], float), np.asarray(box[1], float)
+        gap = min((lo - blo).min(), (bhi - hi).min())
+        if gap <= 0:
+            raise MeshError(f"the surface reaches outside its box {blo.tolist()}–{bhi.tolist()} "
+                            f"(surface bounds {lo.tolist()}–{hi.tolist()}); enlarge the box")
+    overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
+    return _complement(box_surface(blo, bhi), surfaces, "box-complement", resolution,
+                       use_cache, name, overrides, box=(blo, bhi), **kw)
+
+
+def complement_in_ball(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
+                       radius: float | None = None, center: Sequence[float] | None = None,
+                       margin: float = 0.25, subdivisions: int = 3,
+                       resolution: str | dict | None = None, use_cache: bool = True,
+                       name: str = "complement", **kw) -> Domain:
+    """Complement of closed surfaces in a ball (an icosphere): given ``radius``/``center``, or
+    centered on the surfaces' bounding box with radius (1 + margin) × the farthest vertex."""
+    lo, hi = _bounds(surfaces)
+    c = 0.5 * (lo + hi) if center is None else np.asarray(center, float)
+    P = np.concatenate([np.asarray(V, float) for V, _ in surfaces])
+    far = float(np.linalg.norm(P - c, axis=1).max())
+    if radius is None:
+        radius = (1 + margin) * far
+    # the inscribed polyhedron sits inside the sphere by ~ (1 - cos(edge angle / 2))
+    inner = radius * (1 - 0.5 * (1.1 / 2**subdivisions) ** 2)
+    if far >= inner:
+        raise MeshError(f"the surface reaches outside its ball (radius {radius:g}, farthest "
+                        f"surface point {far:g} from the center); enlarge the ball")
+    overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
+    return _complement(sphere_surface(c, radius, subdivisions), surfaces, "ball-complement",
+                       resolution, use_cache, name, overrides, ball=(c, float(radius)), **kw)
+
+
+def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
+                    container: str = "box", names: Sequence[str] | None = None,
+                    resolution: str | dict | None = None, use_cache: bool = True,
+                    name: str = "link", **kw) -> Domain:
+    """Complement of the tubes of the given radius around a knot or link, in a box or a ball
+    (``container``); ``kw`` go to :func:`complement_in_box` / :func:`complement_in_ball`.
+    The domain's loops are the meridians of the components."""
+    curves = kn.as_curves(curves)
+    names = list(names) if names else (["K"] if len(curves) == 1 else
+                                       [chr(ord("A") + k) for k in range(len(curves))])
+    if len(names) != len(curves):
+        raise MeshError(f"{len(names)} names for {len(curves)} components")
+    kn.check_tube_clearance(curves, radius, names)
+    tubes = [kn.tube_surface(c, radius, segments) for c in curves]
+    extra = dict(curves=curves, tube_radius=float(radius), loops=kn.meridians(curves, radius),
+                 component_names=names)
+    if container == "box":
+        return complement_in_box(tubes, resolution=resolution, use_cache=use_cache, name=name,
+                                 **extra, **kw)
+    if container == "ball":
+        return complement_in_ball(tubes, resolution=resolution, use_cache=use_cache,
+                                  name=name, **extra, **kw)
+    raise MeshError(f"container must be 'box' or 'ball', not {container!r}")
+
+
+def solid_tube(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
+               resolution: str | dict | None = None, use_cache: bool = True,
+               name: str = "solid-tube", **overrides) -> Domain:
+    """The solid tube N_r(K) itself (a solid torus for a knot); its loops are the core
+    curves (generators of H_1 = Z^n)."""
+    curves = kn.as_curves(curves)
+    kn.check_tube_clearance(curves, radius)
+    V, F = kn.tube_surface(curves, radius, segments)
+    d = solid_domain(V, F, resolution=resolution, use_cache=use_cache, name=name,
+                     loops=list(curves),
+                     component_names=[f"core-{k + 1}" for k in range(len(curves))],
+                     **overrides)
+    return Domain(**{**d.__dict__, "curves": curves, "tube_radius": float(radius)})

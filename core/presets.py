@@ -1,0 +1,198 @@
+"""Presets: one TOML file per paper figure or family (``presets/*.toml``), read with tomllib.
+
+A preset names the domain, the mesh resolution, the bundle choice (the loops — meridians of link
+components, handles of solids — around which the holonomy is −1, by name or index), the element
+order, how many eigenpairs to compute (``k``) and which one to use (``eigen_index``, 0-based).
+
+Schema::
+
+    name = "trefoil"                       # must equal the file stem
+    description = "one line for `flatbundle presets`"
+    figure = "Fig. 4"
+    [domain]
+    type = "link-complement"               # | "solid-tube" | "solid-voxels"
+    curve = "trefoil"                      # a name in knots.CURVES (or `points` = [[x,y,z],...]
+    curve_params = { elongation = 1.0 }    #  or `components` = [[[x,y,z],...], ...])
+    names = ["K"]                          # component names (default K, or A, B, C, ...)
+    tube_radius = 0.4
+    segments = 12
+    container = "box"                      # | "ball"
+    margin = 0.25                          # relative to the largest side; or margin_abs
+    [mesh]
+    resolution = "default"                 # coarse | preview | default | fine
+    scale = 1.0                            # multiplies the level's edge length
+    [bundle]
+    flip = ["K"]                           # loop names or indices with holonomy −1
+    [solver]
+    order = 1
+    k = 8
+    eigen_index = 0
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import domains as dm
+from . import knots as kn
+from .mesh import MeshError
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+
+
+class PresetError(MeshError):
+    """A preset file is missing or malformed."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A parsed preset file."""
+
+    name: str
+    description: str
+    domain: dict
+    resolution: str = "default"
+    mesh_scale: float = 1.0
+    flip: tuple = ()  #: loop names (str) or indices (int) with holonomy −1
+    order: int = 1
+    k: int = 8
+    eigen_index: int = 0
+    figure: str = ""
+    path: Path | None = None
+    raw: dict = field(default_factory=dict, repr=False)
+
+    def summary(self) -> dict:
+        """JSON-ready one-preset description."""
+        return {"name": self.name, "description": self.description, "figure": self.figure,
+                "domain": self.domain.get("type"), "resolution": self.resolution,
+                "flip": list(self.flip), "order": self.order, "k": self.k,
+                "eigen_index": self.eigen_index, "path": str(self.path) if self.path else None}
+
+    def flip_indices(self, domain: dm.Domain) -> list[int]:
+        """Resolve ``flip`` (names or indices) to loop indices of a built domain."""
+        out = []
+        for f in self.flip:
+            if isinstance(f, int):
+                if not 0 <= f < len(domain.loops):
+                    raise PresetError(f"preset {self.name}: flip index {f} out of range "
+                                      f"(0..{len(domain.loops) - 1})")
+                out.append(f)
+            elif f in domain.component_names:
+                out.append(domain.component_names.index(f))
+            else:
+                raise PresetError(f"preset {self.name}: unknown component {f!r} in flip; "
+                                  f"known: {domain.component_names}")
+        return out
+
+
+def _parse(path: Path) -> Preset:
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise PresetError(f"cannot read preset {path}: {exc}") from exc
+    for key in ("name", "description", "domain"):
+        if key not in raw:
+            raise PresetError(f"preset {path} has no '{key}'")
+    if raw["name"] != path.stem:
+        raise PresetError(f"preset {path}: name {raw['name']!r} must equal the file name")
+    mesh = raw.get("mesh", {})
+    solver = raw.get("solver", {})
+    res = mesh.get("resolution", "default")
+    if res not in dm.RESOLUTIONS:
+        raise PresetError(f"preset {path}: unknown resolution {res!r}")
+    return Preset(name=raw["name"], description=raw["description"], domain=dict(raw["domain"]),
+                  resolution=res, mesh_scale=float(mesh.get("scale", 1.0)),
+                  flip=tuple(raw.get("bundle", {}).get("flip", ())),
+                  order=int(solver.get("order", 1)), k=int(solver.get("k", 8)),
+                  eigen_index=int(solver.get("eigen_index", 0)),
+                  figure=raw.get("figure", ""), path=path, raw=raw)
+
+
+def list_presets(directory: Path | None = None) -> list[Preset]:
+    """All presets in ``presets/`` (next to the package, so it works installed), by name."""
+    d = directory or PRESET_DIR
+    return [_parse(p) for p in sorted(d.glob("*.toml"))]
+
+
+def load_preset(name: str | Path) -> Preset:
+    """A preset by name, or a path to a ``.toml`` file."""
+    p = Path(name)
+    if p.suffix == ".toml" and p.exists():
+        return _parse(p)
+    path = PRESET_DIR / f"{name}.toml"
+    if not path.exists():
+        known = ", ".join(q.stem for q in sorted(PRESET_DIR.glob("*.toml")))
+        raise PresetError(f"unknown preset {name!r}; known: {known}")
+    return _parse(path)
+
+
+def preset_curves(d: dict) -> list[np.ndarray]:
+    """The curves of a preset domain: a named family, or explicit ``points`` / ``components``."""
+    if "curve" in d:
+        return kn.make_curves(d["curve"], **d.get("curve_params", {}))
+    if "points" in d:
+        return kn.as_curves([np.asarray(d["points"], float)], d.get("samples"))
+    if "components" in d:
+        return kn.as_curves([np.asarray(c, float) for c in d["components"]], d.get("samples"))
+    raise PresetError("a curve domain needs 'curve', 'points' or 'components'")
+
+
+def block_with_holes(cells: list[int], size: float, holes: list[list[int]]
+                     ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Occupancy of a block of ``cells`` = [nx, ny, nz] cubes with through-holes along z, each
+    hole ``[x0, x1, y0, y1]`` (cell ranges, half-open), and one loop per hole: the rectangle
+    through the centres of the cells around it, at mid height."""
+    occ = np.ones(cells, dtype=bool)
+    loops = []
+    zc = 0.5 * cells[2] * size
+    for x0, x1, y0, y1 in holes:
+        if x0 < 1 or y0 < 1 or x1 > cells[0] - 1 or y1 > cells[1] - 1:
+            raise PresetError(f"hole {[x0, x1, y0, y1]} must leave a wall around it")
+        occ[x0:x1, y0:y1, :] = False
+        a, b = (x0 - 0.5) * size, (x1 + 0.5) * size
+        c, e = (y0 - 0.5) * size, (y1 + 0.5) * size
+        sq = np.array([[a, c, zc], [b, c, zc], [b, e, zc], [a, e, zc]])
+        loops.append(kn.resample_closed(sq, 64))
+    return occ, loops
+
+
+def build_preset_domain(preset: Preset | str, resolution: str | None = None,
+                        use_cache: bool = True, num_threads: int | None = None) -> dm.Domain:
+    """Mesh a preset's domain (cached): ``resolution`` overrides the preset's level."""
+    if isinstance(preset, str):
+        preset = load_preset(preset)
+    d = preset.domain
+    level = resolution or preset.resolution
+    params = dm.mesh_params(level)
+    params["edge_length_fac"] = params["edge_length_fac"] * preset.mesh_scale
+    if num_threads is not None:
+        params["num_threads"] = int(num_threads)
+    kind = d.get("type")
+    name = preset.name
+    if kind == "link-complement":
+        curves = preset_curves(d)
+        kw = {}
+        for key in ("margin", "margin_abs", "radius", "center", "subdivisions"):
+            if key in d:
+                kw[key] = d[key]
+        if "box" in d:
+            kw["box"] = (d["box"][0], d["box"][1])
+        return dm.link_complement(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
+                                  container=d.get("container", "box"), names=d.get("names"),
+                                  resolution=params, use_cache=use_cache, name=name, **kw)
+    if kind == "solid-tube":
+        curves = preset_curves(d)
+        return dm.solid_tube(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
+                             resolution=params, use_cache=use_cache, name=name)
+    if kind == "solid-voxels":
+        occ, loops = block_with_holes(d["cells"], float(d.get("size", 1.0)), d["holes"])
+        V, F = dm.voxel_surface(occ, float(d.get("size", 1.0)))
+        names = d.get("names") or [f"hole-{k + 1}" for k in range(len(loops))]
+        return dm.solid_domain(V, F, resolution=params, use_cache=use_cache, name=name,
+                               loops=loops, component_names=names)
+    raise PresetError(f"preset {preset.name}: unknown domain type {kind!r} "
+                      "(link-complement, solid-tube, solid-voxels)")

@@ -1,0 +1,125 @@
+"""Knots, links, tubes and meridians against exact geometry (no meshing)."""
+
+import numpy as np
+import pytest
+
+from flatbundle.core import knots as kn
+from flatbundle.core.domains import check_closed_surface, check_self_intersection
+from flatbundle.core.mesh import MeshError
+from flatbundle.core.presets import list_presets, preset_curves
+
+FAMILIES = ["unknot", "trefoil", "figure-eight", "cinquefoil", "knot-5-2", "hopf-link",
+            "whitehead-link", "borromean-rings", "torus-link-2-4"]
+N_COMPONENTS = {"hopf-link": 2, "whitehead-link": 2, "borromean-rings": 3, "torus-link-2-4": 2}
+#: |linking numbers| of component pairs (Gauss integral) as a check that the links are right
+LINKING = {"hopf-link": [1], "whitehead-link": [0], "borromean-rings": [0, 0, 0],
+           "torus-link-2-4": [2]}
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_curve_family(name):
+    cs = kn.make_curves(name)
+    assert len(cs) == N_COMPONENTS.get(name, 1)
+    for c in cs:  # uniform arc-length sampling
+        seg = np.linalg.norm(np.roll(c, -1, 0) - c, axis=1)
+        assert seg.std() / seg.mean() < 1e-2
+    lk = [abs(kn.linking_number(cs[i], cs[j])) for i in range(len(cs))
+          for j in range(i + 1, len(cs))]
+    np.testing.assert_allclose(lk, LINKING.get(name, []), atol=0.02)
+
+
+def test_resample_closed_circle():
+    t = np.linspace(0, 1, 2000, endpoint=False) ** 2 * 2 * np.pi  # uneven parameter
+    c = kn.resample_closed(np.stack([np.cos(t), np.sin(t), 0 * t], 1), 50)
+    seg = np.linalg.norm(np.roll(c, -1, 0) - c, axis=1)
+    assert len(c) == 50 and seg.std() / seg.mean() < 1e-4
+    np.testing.assert_allclose(np.linalg.norm(c, axis=1), 1, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["unknot", "trefoil", "hopf-link", "borromean-rings"])
+def test_tube_watertight_oriented_and_volume(name):
+    cs = kn.make_curves(name)
+    r, m = 0.2, 12
+    V, F = kn.tube_surface(cs, r, m)
+    check_closed_surface(V, F)  # closed, manifold, consistently oriented
+    vol = kn.enclosed_volume(V, F)
+    assert vol > 0  # outward
+    L = sum(kn.curve_length(c) for c in cs)
+    # polygon-section tube (Pappus) and the round tube π r² L
+    np.testing.assert_allclose(vol, kn.tube_volume_exact(cs, r, m), rtol=2e-3)
+    np.testing.assert_allclose(vol, np.pi * r**2 * L * np.sin(2 * np.pi / m) * m / (2 * np.pi),
+                               rtol=2e-3)
+    # each component's tube alone also has positive volume
+    for c in cs:
+        assert kn.enclosed_volume(*kn.tube_surface(c, r, m)) > 0
+
+
+def test_tube_does_not_twist_at_the_seam():
+    """Parallel-transport frames close up: the ring at the last point is the ring at the
+    first point transported, so the quads across the seam are not sheared."""
+    (c,) = kn.trefoil()
+    T, N, B = kn.parallel_frames(c)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", T, N), 0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1, atol=1e-9)
+    assert np.arccos(np.clip(N[-1] @ N[0], -1, 1)) < 3 * np.arccos(
+        np.clip(np.einsum("ij,ij->i", N[1:], N[:-1]), -1, 1)).max() + 1e-9
+
+
+def test_tube_embedded_when_clearance_passes():
+    cs = kn.make_curves("hopf-link")
+    V, F = kn.tube_surface(cs, 0.4, 12)
+    check_self_intersection(V, F)  # no triangle crossings
+    V, F = kn.tube_surface(cs, 0.6, 12)  # distance between circles is 1: tubes overlap
+    with pytest.raises(MeshError, match="intersects itself"):
+        check_self_intersection(V, F)
+
+
+def test_self_intersection_detected_and_named():
+    cs = kn.make_curves("hopf-link")  # the two circles are exactly 1 apart
+    kn.check_tube_clearance(cs, 0.45)
+    with pytest.raises(MeshError, match=r"too large.*component 0 point \d+.*component 1"):
+        kn.check_tube_clearance(cs, 0.55)
+    with pytest.raises(MeshError, match="curvature radius"):
+        kn.check_tube_clearance(kn.unknot(radius=1.0), 1.1)
+    assert 0.49 < kn.max_tube_radius(cs) <= 0.5
+
+
+def test_crossing_user_polylines_rejected():
+    a = np.array([[-1, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 1, 0]], float)
+    b = np.array([[0, -1, 0], [0, 1.5, 0], [0.5, 1.5, 0], [0.5, -1, 0]], float)  # crosses a
+    cs = kn.as_curves([a, b], 80)
+    with pytest.raises(MeshError, match="too large"):
+        kn.check_tube_clearance(cs, 0.05)
+    with pytest.raises(MeshError, match="intersect near component 0"):
+        kn.check_tube_clearance(cs, 0.01)
+
+
+@pytest.mark.parametrize("name", ["trefoil", "hopf-link", "borromean-rings", "whitehead-link"])
+def test_meridians_link_their_component_once(name):
+    cs = kn.make_curves(name)
+    r = 0.8 * kn.max_tube_radius(cs)
+    ms = kn.meridians(cs, r)
+    assert len(ms) == len(cs)
+    lk = np.array([[kn.linking_number(m, c) for c in cs] for m in ms])
+    np.testing.assert_allclose(np.abs(lk), np.eye(len(cs)), atol=0.02)
+    # outside every tube
+    P = np.concatenate(cs)
+    for m in ms:
+        d = np.linalg.norm(m[:, None, :] - P[None, :, :], axis=2).min(1)
+        assert d.min() > r
+
+
+def test_torus_knot_general():
+    (c,) = kn.torus_knot(3, 4)
+    assert kn.max_tube_radius([c]) > 0.1
+    assert len(kn.torus_link(4, 6)) == 2
+    with pytest.raises(MeshError):
+        kn.torus_knot(2, 4)
+
+
+def test_every_preset_tube_is_embedded():
+    for p in list_presets():
+        if p.domain["type"] not in ("link-complement", "solid-tube"):
+            continue
+        cs = preset_curves(p.domain)
+        kn.check_tube_clearance(cs, p.domain["tube_radius"])
