@@ -1,0 +1,724 @@
+"""Topology of a tetrahedral 3-manifold from its dual complex (stage 1, paper §8).
+
+The interior dual complex D of a mesh of M (dual vertices = tets, dual edges = interior
+triangles, dual 2-cells = interior edges) is a deformation retract of M, so
+
+* π1/H_1(M;Z) is presented by generators = dual edges outside a dual spanning forest
+  (``cotree`` triangles) and one relation per interior edge: the cycle of tets around it,
+  where a cotree triangle enters with +1 when the traversal crosses it from its lower tet to
+  its higher tet (the dual-edge orientation of core/mesh.py) and -1 otherwise;
+* a cochain c on triangles (0 on tree and boundary triangles) is a cocycle iff it satisfies
+  every relation: Σ ±c(η) = 0 around every interior edge (mod 2 for Z2);
+* χ(M) = V - E + F - T, b0 = components, b3 = closed orientable components, b1 = rank H_1,
+  b2 = χ - b0 + b1 + b3.
+
+The relation matrix R (interior edges x cotree triangles) is reduced by Tietze moves, all
+vectorized: *peeling* (a relation with one remaining generator, coefficient ±1, kills it) and
+*contraction* (relations x_a = ±x_b identify generators along a spanning forest of their graph,
+with signs from a doubled-graph 2-colouring; the substituted relations are re-summed, so a
+generator met twice gets coefficient 0 or ±2). What remains is small and goes to an exact
+Smith normal form: H_1 = Z^r ⊕ ⊕ Z/d_i. Every original generator maps to ±(one surviving
+generator) or 0, so cocycles of the reduced presentation lift exactly; the lift is verified
+to be closed on the full mesh.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+
+from .mesh import LOCAL_EDGES, LOCAL_FACES, TetMesh
+
+#: for local edge j (LOCAL_EDGES order), the two other local vertices (c, d), c < d
+_OTHER = np.array([[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]], dtype=np.int64)
+#: parity of the permutation (a, b, c, d) of (0, 1, 2, 3) for local edge j = (a, b)
+_PAR = np.array([1, -1, 1, 1, -1, 1], dtype=np.int64)
+
+
+class TopologyError(RuntimeError):
+    """An internal consistency check failed (a bug, or a mesh that is not a manifold)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Topology:
+    """Homology of M and explicit (co)cycles on the dual complex.
+
+    ``z2_cocycles[i]`` and ``integer_cocycles[i]`` are (nt,) dual 1-cochains on triangles
+    (value on the dual edge oriented lower tet → higher tet; 0 on boundary triangles),
+    closed around every interior edge. ``z2_loops[j]`` is a closed dual loop (tet ids,
+    consecutive tets share a triangle, last adjacent to first) and ``pairing[i, j]`` the Z2
+    holonomy of cocycle i around loop j (the identity matrix).
+    """
+
+    betti: tuple[int, int, int, int]
+    euler_characteristic: int
+    orientable: bool
+    h1_rank: int
+    h1_torsion: tuple[int, ...]
+    n_z2: int
+    z2_cocycles: np.ndarray  #: (g, nt) uint8
+    z2_loops: tuple[np.ndarray, ...]  #: g arrays of tet ids
+    pairing: np.ndarray  #: (g, g) uint8, holonomy of cocycle i around loop j
+    integer_cocycles: np.ndarray  #: (r, nt) int64, basis of Hom(H_1, Z)
+    orientation_character: np.ndarray  #: (nt,) uint8, w1: 1 where the tet orientations clash
+    tet_orientation: np.ndarray  #: (m,) int8 ±1, a coherent orientation where one exists
+    n_components: int
+    n_boundary_components: int
+    closed: bool
+    stats: dict = field(default_factory=dict)  #: reduction sizes and per-step seconds
+
+    @property
+    def z2_generators(self) -> int:
+        return self.n_z2
+
+    def summary(self) -> dict:
+        """JSON-ready summary (keys of the CLI contract)."""
+        return {
+            "orientable": bool(self.orientable),
+            "betti": [int(b) for b in self.betti],
+            "euler_characteristic": int(self.euler_characteristic),
+            "h1": {"rank": int(self.h1_rank), "torsion": [int(t) for t in self.h1_torsion]},
+            "z2_generators": int(self.n_z2),
+            "components": int(self.n_components),
+            "boundary_components": int(self.n_boundary_components),
+            "closed": bool(self.closed),
+            "loop_lengths": [int(len(lp)) for lp in self.z2_loops],
+        }
+
+
+# ---------------------------------------------------------------------- helpers
+def _ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Concatenation of arange(s, e) for all pairs (vectorized)."""
+    lens = ends - starts
+    total = int(lens.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    offs = np.repeat(starts - np.concatenate([[0], np.cumsum(lens)[:-1]]), lens)
+    return offs + np.arange(total, dtype=np.int64)
+
+
+def _two_colour(n: int, a: np.ndarray, b: np.ndarray, flip: np.ndarray) -> np.ndarray:
+    """Solve s(a) = (-1)^flip s(b) on a graph by the doubled-graph trick.
+
+    Nodes (v, bit) -> 2v + bit; an edge joins (a, β) and (b, β ^ flip). Returns bits (n,) with
+    bit(b) = bit(a) ^ flip for every edge, or raises if some component is inconsistent."""
+    flip = flip.astype(np.int64)
+    r = np.concatenate([2 * a, 2 * a + 1])
+    c = np.concatenate([2 * b + flip, 2 * b + 1 - flip])
+    g = coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(2 * n, 2 * n))
+    _, lab = connected_components(g, directed=False)
+    l0, l1 = lab[0::2], lab[1::2]
+    if np.any(l0 == l1):
+        raise TopologyError("inconsistent sign propagation (graph is not 2-colourable)")
+    return (l0 > l1).astype(np.int64)
+
+
+def _face_signs(mesh: TetMesh) -> np.ndarray:
+    """(m,4) ±1: orientation induced by the positive tet on local face i, relative to the
+    sorted vertex order of the triangle (∂[v0..v3] = Σ (-1)^i [.. v̂_i ..])."""
+    ids = mesh.tets[:, LOCAL_FACES]  # (m,4,3)
+    x, y, z = ids[..., 0], ids[..., 1], ids[..., 2]
+    par = np.sign((y - x) * (z - x) * (z - y))
+    return par * np.array([1, -1, 1, -1], dtype=np.int64)
+
+
+def _step_triangles(mesh: TetMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Triangle shared by tets a[k] and b[k] (they must be adjacent)."""
+    hit = mesh.tet_neighbors[a] == b[:, None]
+    if not hit.any(1).all():
+        raise TopologyError("consecutive tets of a dual loop are not adjacent")
+    return mesh.tet_triangles[a, np.argmax(hit, axis=1)]
+
+
+def _dual_graph(mesh: TetMesh) -> csr_matrix:
+    tt = mesh.triangle_tets[mesh.interior_triangles]
+    m = mesh.n_tets
+    g = coo_matrix((np.ones(len(tt), dtype=np.int8), (tt[:, 0], tt[:, 1])), shape=(m, m))
+    return (g + g.T).tocsr()
+
+
+# ---------------------------------------------------------------------- dual tree, orientation
+def _dual_forest(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
+    """BFS spanning forest of the dual graph: parent tet (m,) (-1 at roots) and the triangle
+    to the parent (m,) (-1 at roots)."""
+    m = mesh.n_tets
+    tt = mesh.triangle_tets[mesh.interior_triangles]
+    _, roots = np.unique(mesh.tet_component_labels, return_index=True)
+    r = np.concatenate([tt[:, 0], np.full(roots.size, m)])
+    c = np.concatenate([tt[:, 1], roots])
+    g = coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(m + 1, m + 1)).tocsr()
+    _, pred = breadth_first_order(g, m, directed=False, return_predecessors=True)
+    pred = pred[:m].astype(np.int64)
+    pred[pred == m] = -1
+    if np.any(pred < -1):
+        raise TopologyError("dual BFS did not reach every tet")
+    kids = np.flatnonzero(pred >= 0)
+    hit = mesh.tet_neighbors[kids] == pred[kids, None]
+    loc = np.argmax(hit, axis=1)
+    ptri = np.full(m, -1, dtype=np.int64)
+    ptri[kids] = mesh.tet_triangles[kids, loc]
+    return pred, ptri
+
+
+def _orientation(mesh: TetMesh, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tet signs ε (m,) coherent along the dual forest and the orientation character
+    w1 (nt,) uint8: 1 on interior triangles whose two tets induce the same vertex order
+    (after applying ε). M (a component) is orientable iff w1 vanishes (on it)."""
+    m = mesh.n_tets
+    sig = _face_signs(mesh)
+    kids = np.flatnonzero(pred >= 0)
+    par = pred[kids]
+    loc = np.argmax(mesh.tet_neighbors[kids] == par[:, None], axis=1)
+    loc_p = mesh.tet_face_local[kids, loc]
+    same = sig[kids, loc] == sig[par, loc_p]  # same induced order -> opposite ε needed
+    bits = _two_colour(m, kids, par, same)
+    eps = 1 - 2 * bits
+    lab = mesh.tet_component_labels
+    _, first = np.unique(lab, return_index=True)
+    eps = eps * eps[first][lab]  # lowest tet of each component keeps its orientation
+    t, i = np.nonzero(mesh.tet_neighbors > np.arange(m)[:, None])
+    nb = mesh.tet_neighbors[t, i]
+    j = mesh.tet_face_local[t, i]
+    w1 = np.zeros(len(mesh.triangles), dtype=np.uint8)
+    w1[mesh.tet_triangles[t, i]] = (eps[t] * sig[t, i] == eps[nb] * sig[nb, j])
+    return eps.astype(np.int8), w1
+
+
+def _exit_table(mesh: TetMesh, eps: np.ndarray) -> np.ndarray:
+    """(m,6): for tet τ and its local edge j = (a,b), the triangle through which a
+    positive-sense traversal around the edge (oriented low id → high id) leaves τ. With the
+    tet's sign ε, (a,b,c,d) of parity π is positive iff ε·π·[id_a<id_b] > 0, and then the
+    traversal leaves through the face opposite c; otherwise through the one opposite d."""
+    ids = mesh.tets
+    dirsign = np.where(ids[:, LOCAL_EDGES[:, 0]] < ids[:, LOCAL_EDGES[:, 1]], 1, -1)
+    rot = eps.astype(np.int64)[:, None] * _PAR[None, :] * dirsign
+    loc = np.where(rot > 0, _OTHER[None, :, 0], _OTHER[None, :, 1])
+    return np.take_along_axis(mesh.tet_triangles, loc, axis=1)
+
+
+def edge_relations(mesh: TetMesh, eps: np.ndarray | None = None,
+                   w1: np.ndarray | None = None, general: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Boundaries of the dual 2-cells: for every interior edge e and triangle η around it,
+    ``(edge, triangle, coefficient ±1)`` with coefficient +1 when a consistent traversal of the
+    cycle of tets around e crosses η from its lower tet to its higher tet.
+
+    A cochain c is closed iff Σ coefficient·c(η) = 0 for every interior edge.
+
+    Fast path (coherently oriented mesh, w1 = 0): every tet around e is left through exactly
+    one of its two faces on e (the rotation sense of the oriented tet), so the entries are one
+    per (tet, interior local edge). Otherwise (``general``, or w1 ≠ 0) the cycles are followed
+    through the star links and their traversal senses fixed by a 2-colouring."""
+    if eps is None or w1 is None:
+        eps, w1 = _orientation(mesh, _dual_forest(mesh)[0])
+    eps = eps.astype(np.int64)
+    if not general and not w1.any():
+        tri = _exit_table(mesh, eps).ravel()
+        e = mesh.tet_edges.ravel()
+        inner = np.flatnonzero(~mesh.boundary_edge_mask[e])
+        tri, e = tri[inner], e[inner]
+        coef = np.where(mesh.triangle_tets[tri, 0] == inner // 6, 1, -1).astype(np.int64)
+        return e, tri, coef
+    a, b, tri = mesh.star_links("edge")
+    e = mesh.tet_edges.ravel()[a]
+    inner = ~mesh.boundary_edge_mask[e]
+    a, b, tri, e = a[inner], b[inner], tri[inner], e[inner]
+    exits = _exit_table(mesh, eps).ravel()
+    out_a = exits[a] == tri
+    out_b = exits[b] == tri
+    mism = out_a == out_b  # both leave or both enter: orientation clash across tri
+    if mism.any():
+        sel = np.flatnonzero(np.isin(e, np.unique(e[mism])))
+        nodes, inv = np.unique(np.concatenate([a[sel], b[sel]]), return_inverse=True)
+        ia, ib = inv[: sel.size], inv[sel.size:]
+        flipn = _two_colour(nodes.size, ia, ib, mism[sel]).astype(bool)
+        out_a[sel] ^= flipn[ia]
+        out_b[sel] ^= flipn[ib]
+        if np.any(out_a == out_b):
+            raise TopologyError("could not orient the cycles of tets around interior edges")
+    return e, tri, np.where(out_a, 1, -1).astype(np.int64)
+
+
+def closedness_defect(mesh: TetMesh, cochains: np.ndarray, modulus: int = 0,
+                      relations: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                      ) -> np.ndarray:
+    """Per cochain, the number of interior edges around which Σ ±c(η) ≠ 0 (mod ``modulus``
+    when it is > 0). All zeros means every cochain is closed."""
+    e, tri, coef = relations if relations is not None else edge_relations(mesh)
+    ne, nt = len(mesh.edges), len(mesh.triangles)
+    c = np.atleast_2d(np.asarray(cochains, dtype=np.int64))
+    if modulus:
+        coef = np.abs(coef)
+    B = coo_matrix((coef, (e, tri)), shape=(ne, nt)).tocsr()
+    s = B @ c.T
+    if modulus:
+        s = s % modulus
+    return np.count_nonzero(s, axis=0)
+
+
+# ---------------------------------------------------------------------- reduction over Z
+def _canonical(rows, cols, vals, shape):
+    a = coo_matrix((vals, (rows, cols)), shape=shape).tocsr()
+    a.eliminate_zeros()
+    r = np.repeat(np.arange(shape[0], dtype=np.int64), np.diff(a.indptr))
+    return r, a.indices.astype(np.int64), a.data.astype(np.int64)
+
+
+def _peel(rows, cols, vals, n_rows, alive, peeled):
+    """Repeatedly kill generators that are the single remaining entry (±1) of a relation.
+
+    Incremental: per relation we keep the count, sum of column ids and sum of coefficients of
+    its live entries; a relation with count 1 names its column by the sum."""
+    n_gen = alive.size
+    cnt = np.bincount(rows, minlength=n_rows).astype(np.int64)
+    csum = np.rint(np.bincount(rows, weights=cols, minlength=n_rows)).astype(np.int64)
+    vsum = np.rint(np.bincount(rows, weights=vals, minlength=n_rows)).astype(np.int64)
+    order = np.argsort(cols, kind="stable")
+    r_s, c_s, v_s = rows[order], cols[order], vals[order]
+    colptr = np.searchsorted(c_s, np.arange(n_gen + 1))
+    ready = np.flatnonzero((cnt == 1) & (np.abs(vsum) == 1))
+    rounds = 0
+    while ready.size:
+        kill = np.unique(csum[ready])
+        kill = kill[alive[kill]]
+        if kill.size == 0:
+            break
+        rounds += 1
+        alive[kill] = False
+        peeled[kill] = True
+        idx = _ranges(colptr[kill], colptr[kill + 1])
+        er = r_s[idx]
+        np.subtract.at(cnt, er, 1)
+        np.subtract.at(csum, er, c_s[idx])
+        np.subtract.at(vsum, er, v_s[idx])
+        touched = np.unique(er)
+        ready = touched[(cnt[touched] == 1) & (np.abs(vsum[touched]) == 1)]
+    keep = alive[cols]
+    return rows[keep], cols[keep], vals[keep], rounds
+
+
+def _contract(rows, cols, vals, n_rows, alive, rep, sgn):
+    """Identify generators along relations x_a = p·x_b (p = ±1) using a spanning forest of
+    their graph; returns the substituted canonical matrix, or None if there is nothing to do."""
+    n_gen = alive.size
+    cnt = np.bincount(rows, minlength=n_rows)
+    start = np.concatenate([[0], np.cumsum(cnt)[:-1]])
+    two = np.flatnonzero(cnt == 2)
+    i0 = start[two]
+    i1 = i0 + 1
+    ok = (np.abs(vals[i0]) == 1) & (np.abs(vals[i1]) == 1)
+    if not ok.any():
+        return None
+    i0, i1 = i0[ok], i1[ok]
+    p = -vals[i0] * vals[i1]  # v0 x_a + v1 x_b = 0  <=>  x_a = -v0 v1 x_b
+    nodes, inv = np.unique(np.concatenate([cols[i0], cols[i1]]), return_inverse=True)
+    k = nodes.size
+    ia, ib = inv[: i0.size], inv[i0.size:]
+    lo, hi = np.minimum(ia, ib), np.maximum(ia, ib)
+    key = lo * k + hi
+    ukey, first = np.unique(key, return_index=True)
+    g = coo_matrix((np.ones(ukey.size), (lo[first], hi[first])), shape=(k, k)).tocsr()
+    forest = minimum_spanning_tree(g).tocoo()
+    fi, fj = forest.row.astype(np.int64), forest.col.astype(np.int64)
+    fkey = np.minimum(fi, fj) * k + np.maximum(fi, fj)
+    fp = p[first][np.searchsorted(ukey, fkey)]
+    bits = _two_colour(k, fi, fj, fp < 0)
+    _, comp = connected_components(forest, directed=False)
+    _, root_of_comp = np.unique(comp, return_index=True)  # lowest node index per component
+    root = root_of_comp[comp]
+    s = np.where(bits == bits[root], 1, -1)
+    newrep = np.arange(n_gen, dtype=np.int64)
+    news = np.ones(n_gen, dtype=np.int64)
+    newrep[nodes] = nodes[root]
+    news[nodes] = s
+    sgn *= news[rep]
+    rep[:] = newrep[rep]
+    alive[nodes[root != np.arange(k)]] = False
+    return _canonical(rows, newrep[cols], vals * news[cols], (n_rows, n_gen))
+
+
+# ---------------------------------------------------------------------- Smith normal form
+def _diagonalize(a: np.ndarray) -> tuple[list[int], np.ndarray]:
+    """Exact integer diagonalization U·A·V = diag(d_0..d_{r-1}, 0, ..) (d_i ≠ 0, not yet a
+    divisibility chain) by unimodular row and column operations; returns (d, V) with V an
+    (n,n) object array of Python ints."""
+    A = np.array(a, dtype=object).reshape(np.shape(a))
+    m, n = A.shape
+    V = np.identity(n, dtype=np.int64).astype(object)
+    d: list[int] = []
+    t = 0
+    while t < min(m, n):
+        sub = A[t:, t:]
+        nz = np.argwhere(sub != 0)
+        if nz.size == 0:
+            break
+        mags = np.array([abs(int(sub[i, j])) for i, j in nz])
+        i, j = nz[int(np.argmin(mags))] + t
+        A[[t, i]] = A[[i, t]]
+        A[:, [t, j]] = A[:, [j, t]]
+        V[:, [t, j]] = V[:, [j, t]]
+        while True:
+            piv = A[t, t]
+            q = A[t + 1:, t] // piv
+            A[t + 1:] -= np.outer(q, A[t])
+            q = A[t, t + 1:] // piv
+            A[:, t + 1:] -= np.outer(A[:, t], q)
+            V[:, t + 1:] -= np.outer(V[:, t], q)
+            col = np.flatnonzero(A[t + 1:, t] != 0)
+            row = np.flatnonzero(A[t, t + 1:] != 0)
+            if col.size == 0 and row.size == 0:
+                break
+            # a remainder smaller than the pivot: move it to the pivot position and repeat
+            if col.size:
+                i = t + 1 + col[int(np.argmin([abs(int(x)) for x in A[t + 1 + col, t]]))]
+                A[[t, i]] = A[[i, t]]
+            else:
+                j = t + 1 + row[int(np.argmin([abs(int(x)) for x in A[t, t + 1 + row]]))]
+                A[:, [t, j]] = A[:, [j, t]]
+                V[:, [t, j]] = V[:, [j, t]]
+        d.append(int(A[t, t]))
+        t += 1
+    return d, V
+
+
+def invariant_factors(diagonal: list[int]) -> tuple[int, ...]:
+    """Turn a diagonal of nonzero integers into the Smith chain d_1 | d_2 | ... (positive)."""
+    from math import gcd
+
+    d = sorted(abs(int(x)) for x in diagonal)
+    for i in range(len(d)):
+        for j in range(i + 1, len(d)):
+            g = gcd(d[i], d[j])
+            d[i], d[j] = g, d[i] * d[j] // g
+    return tuple(sorted(d))
+
+
+def smith_normal_form(a: np.ndarray) -> tuple[int, ...]:
+    """Nonzero invariant factors d_1 | d_2 | ... of an integer matrix (exact)."""
+    a = np.asarray(a)
+    if a.size == 0:
+        return ()
+    return invariant_factors(_diagonalize(a)[0])
+
+
+def _rref_mod2(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reduced row echelon form over Z2 of a (k,n) 0/1 matrix of full row rank; returns
+    (rows, pivot columns)."""
+    a = (np.asarray(a) % 2).astype(np.uint8)
+    k, n = a.shape
+    piv = []
+    r = 0
+    for c in range(n):
+        if r == k:
+            break
+        hit = np.flatnonzero(a[r:, c]) + r
+        if hit.size == 0:
+            continue
+        a[[r, hit[0]]] = a[[hit[0], r]]
+        others = np.flatnonzero(a[:, c])
+        others = others[others != r]
+        a[others] ^= a[r]
+        piv.append(c)
+        r += 1
+    if r < k:
+        raise TopologyError("Z2 cocycles are not independent")
+    return a, np.array(piv, dtype=np.int64)
+
+
+# ---------------------------------------------------------------------- loops
+def _tree_loops(pred: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[np.ndarray]:
+    """Fundamental cycles of the dual forest: lo → ... → lca → ... → hi (then hi → lo by the
+    cotree triangle). Ancestor chains are climbed for all endpoints at once."""
+    ends = np.concatenate([lo, hi]).astype(np.int64)
+    chains = [ends]
+    cur = ends
+    while np.any(cur >= 0):
+        cur = np.where(cur >= 0, pred[np.maximum(cur, 0)], -1)
+        chains.append(cur)
+    ch = np.stack(chains, axis=1)
+    loops = []
+    g = lo.size
+    for k in range(g):  # one per generator
+        a = ch[k][ch[k] >= 0]
+        b = ch[g + k][ch[g + k] >= 0]
+        ia = int(np.argmax(np.isin(a, b)))
+        ib = int(np.flatnonzero(b == a[ia])[0])
+        loops.append(np.concatenate([a[: ia + 1], b[:ib][::-1]]))
+    return loops
+
+
+def loop_holonomy(mesh: TetMesh, cochains: np.ndarray, loop: np.ndarray,
+                  integer: bool = False) -> np.ndarray:
+    """Holonomy of dual cochains (g, nt) around a closed dual loop of tets: Σ c(η) mod 2, or
+    for ``integer=True`` the signed sum (+ when stepping from the lower to the higher tet)."""
+    loop = np.asarray(loop, dtype=np.int64)
+    a, b = loop, np.roll(loop, -1)
+    tri = _step_triangles(mesh, a, b)
+    c = np.atleast_2d(np.asarray(cochains))
+    if integer:
+        sign = np.where(a < b, 1, -1)
+        return (c[:, tri].astype(np.int64) * sign).sum(1)
+    return (c[:, tri].astype(np.int64).sum(1) % 2).astype(np.uint8)
+
+
+def loop_polyline(mesh: TetMesh, loop: np.ndarray) -> np.ndarray:
+    """(2k,3) closed polyline through tet barycentres and shared-face barycentres of a dual
+    loop (model coordinates; the last point connects back to the first)."""
+    loop = np.asarray(loop, dtype=np.int64)
+    a, b = loop, np.roll(loop, -1)
+    cor = mesh.corners
+    cen = cor[a].mean(1)
+    loc = np.argmax(mesh.tet_neighbors[a] == b[:, None], axis=1)
+    face = cor[a[:, None], LOCAL_FACES[loc]].mean(1)
+    out = np.empty((2 * loop.size, 3))
+    out[0::2] = cen
+    out[1::2] = face
+    return out
+
+
+def locate_points(mesh: TetMesh, pts: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """Tet containing each point (barycentric coordinates ≥ -tol), -1 when outside the mesh.
+    Candidates are the tets with the nearest barycentres (k-d tree), vectorized."""
+    from scipy.spatial import cKDTree
+
+    pts = np.atleast_2d(np.asarray(pts, dtype=np.float64))
+    cor = mesh.corners
+    tree = cKDTree(cor.mean(1))
+    out = np.full(len(pts), -1, dtype=np.int64)
+    todo = np.arange(len(pts))
+    for k in (16, 64, 256):
+        if todo.size == 0:
+            break
+        k = min(k, mesh.n_tets)
+        _, cand = tree.query(pts[todo], k=k)
+        cand = np.asarray(cand).reshape(todo.size, k)
+        c = cor[cand]  # (p,k,4,3)
+        J = np.swapaxes(c[:, :, 1:] - c[:, :, :1], -1, -2)  # (p,k,3,3) columns x_i - x_0
+        rhs = pts[todo][:, None, :] - c[:, :, 0]
+        lam = np.linalg.solve(J, rhs[..., None])[..., 0]
+        bary = np.concatenate([1 - lam.sum(-1, keepdims=True), lam], axis=-1).min(-1)
+        best = np.argmax(bary, axis=1)
+        ok = bary[np.arange(todo.size), best] >= -tol
+        out[todo[ok]] = cand[np.arange(todo.size), best][ok]
+        todo = todo[~ok]
+        if k == mesh.n_tets:
+            break
+    return out
+
+
+def holonomy_along_polyline(mesh: TetMesh, cochains: np.ndarray, polyline: np.ndarray,
+                            integer: bool = False, spacing: float | None = None,
+                            closed: bool = True) -> np.ndarray:
+    """Holonomy (g,) of dual cochains around a closed polyline (e.g. a meridian of a link
+    component), Z2 by default (``integer=True``: signed sums, for integer cocycles).
+
+    The polyline is sampled densely (``spacing``, default 0.3 × the mean tet size), samples
+    are located in tets by barycentric coordinates, gaps between non-adjacent consecutive tets
+    are refined and finally bridged by shortest dual paths (csgraph), and the holonomy is
+    summed along the resulting closed dual loop. ``closed=False``: the polyline is not closed
+    by a segment; its end tet is joined to its start tet by a shortest dual path (a polyline
+    across a fundamental domain whose ends are glued). Raises ValueError when a sample lies
+    outside the mesh."""
+    from scipy.sparse.csgraph import dijkstra
+
+    P = np.asarray(polyline, dtype=np.float64)
+    if closed:
+        P = np.vstack([P, P[:1]])
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    L = arc[-1]
+    if L <= 0:
+        raise ValueError("polyline has zero length")
+    h = spacing or 0.3 * float(np.mean(mesh.euclidean_volumes) * 6) ** (1 / 3)
+    s = np.linspace(0.0, L, max(int(np.ceil(L / h)), 8) + 1)
+    if closed:
+        s = s[:-1]
+
+    def at(sv: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(sv, arc, P[:, d]) for d in range(3)], axis=1)
+
+    tets = locate_points(mesh, at(s))
+    nb = mesh.tet_neighbors
+    for _ in range(8):  # refine where consecutive samples are neither equal nor adjacent
+        if np.any(tets < 0):
+            bad = at(s[tets < 0][:1])[0]
+            raise ValueError(f"the polyline leaves the mesh near {bad.tolist()}")
+        nxt = np.roll(tets, -1)
+        gap = (tets != nxt) & ~(nb[tets] == nxt[:, None]).any(1)
+        if not closed:
+            gap[-1] = False
+        if not gap.any():
+            break
+        s2 = np.append(s, L)
+        mid = 0.5 * (s2[:-1] + s2[1:])[gap]
+        s = np.concatenate([s, mid])
+        order = np.argsort(s, kind="stable")
+        s = s[order]
+        tets = np.concatenate([tets, locate_points(mesh, at(mid))])[order]
+    if np.any(tets < 0):
+        bad = at(s[tets < 0][:1])[0]
+        raise ValueError(f"the polyline leaves the mesh near {bad.tolist()}")
+    keep = tets != np.roll(tets, -1)
+    tets = tets[keep] if keep.any() else tets[:1]
+    if tets.size < 2:
+        return np.zeros(np.atleast_2d(cochains).shape[0], dtype=np.int64 if integer else np.uint8)
+    nxt = np.roll(tets, -1)
+    gap = np.flatnonzero(~(nb[tets] == nxt[:, None]).any(1))
+    pieces = np.split(tets, gap + 1)
+    if gap.size:
+        graph = _dual_graph(mesh)
+        for k, gi in enumerate(gap):  # few gaps left after refinement
+            src, dst = int(tets[gi]), int(nxt[gi])
+            _, pr = dijkstra(graph, directed=False, indices=src, unweighted=True,
+                             return_predecessors=True)
+            if pr[dst] < 0:
+                raise ValueError("the polyline joins parts of the mesh that are not connected")
+            path = []
+            v = pr[dst]
+            while v != src and v >= 0:
+                path.append(v)
+                v = pr[v]
+            pieces[k] = np.concatenate([pieces[k], np.array(path[::-1], dtype=np.int64)])
+    loop = np.concatenate(pieces)
+    return loop_holonomy(mesh, cochains, loop, integer=integer)
+
+
+# ---------------------------------------------------------------------- main
+def compute_topology(mesh: TetMesh) -> Topology:
+    """H_1(M;Z), Betti numbers, orientability and explicit bases of H^1(M;Z2) and of
+    Hom(H_1(M),Z) as closed dual cochains, with dual loops paired to the Z2 basis."""
+    tm: dict[str, float] = {}
+    t0 = time.perf_counter()
+    m, nt = mesh.n_tets, len(mesh.triangles)
+    interior = mesh.interior_triangles
+    pred, ptri = _dual_forest(mesh)
+    tm["tree"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    eps, w1 = _orientation(mesh, pred)
+    lab = mesh.tet_component_labels
+    ncomp = mesh.n_components
+    bad_comp = np.zeros(ncomp, dtype=bool)
+    bad_comp[lab[mesh.triangle_tets[w1.astype(bool), 0]]] = True
+    open_comp = np.zeros(ncomp, dtype=bool)
+    open_comp[lab[mesh.triangle_tets[mesh.boundary_triangles, 0]]] = True
+    tm["orientation"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    rel = edge_relations(mesh, eps, w1)
+    e, tri, coef = rel
+    tm["relations"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    is_tree = np.zeros(nt, dtype=bool)
+    is_tree[ptri[ptri >= 0]] = True
+    gen_tri = np.flatnonzero(interior & ~is_tree)
+    G = gen_tri.size
+    gen_of = np.full(nt, -1, dtype=np.int64)
+    gen_of[gen_tri] = np.arange(G)
+    ne = len(mesh.edges)
+    sel = gen_of[tri] >= 0
+    rows, cols, vals = _canonical(e[sel], gen_of[tri[sel]], coef[sel], (ne, G))
+    alive = np.ones(G, dtype=bool)
+    peeled = np.zeros(G, dtype=bool)
+    rep = np.arange(G, dtype=np.int64)
+    sgn = np.ones(G, dtype=np.int64)
+    peel_rounds, contractions = 0, 0
+    while True:
+        rows, cols, vals, r = _peel(rows, cols, vals, ne, alive, peeled)
+        peel_rounds += r
+        out = _contract(rows, cols, vals, ne, alive, rep, sgn)
+        if out is None:
+            break
+        contractions += 1
+        rows, cols, vals = out
+    final = np.flatnonzero(alive)
+    col_of = np.full(G, -1, dtype=np.int64)
+    col_of[final] = np.arange(final.size)
+    urows, rinv = np.unique(rows, return_inverse=True)
+    R = np.zeros((urows.size, final.size), dtype=np.int64)
+    np.add.at(R, (rinv, col_of[cols]), vals)
+    tm["reduce"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    diag, V = _diagonalize(R) if R.size else ([], np.identity(final.size, dtype=object))
+    rank_R = len(diag)
+    h1_rank = final.size - rank_R
+    torsion = tuple(d for d in invariant_factors(diag) if d > 1)
+    z2_cols = [j for j, d in enumerate(diag) if d % 2 == 0] + list(range(rank_R, final.size))
+    N = (np.array(V[:, z2_cols] % 2, dtype=np.int64) if z2_cols
+         else np.zeros((final.size, 0), dtype=np.int64))
+    K = np.array(V[:, rank_R:], dtype=object)
+    tm["smith"] = time.perf_counter() - t1
+
+    # ---- lift to triangles: generator x -> sgn[x]·(surviving rep[x]) or 0 if rep[x] peeled
+    t1 = time.perf_counter()
+    live = ~peeled[rep]
+    src_col = col_of[rep]
+    g = N.shape[1]
+    z2 = np.zeros((g, nt), dtype=np.uint8)
+    if g:
+        nf, piv = _rref_mod2(N.T)  # rows = new basis, identity on pivot generators
+        vals2 = np.zeros((g, G), dtype=np.uint8)
+        vals2[:, live] = nf[:, src_col[live]]
+        z2[:, gen_tri] = vals2
+        loop_gens = final[piv]
+        loops = _tree_loops(pred, mesh.triangle_tets[gen_tri[loop_gens], 0],
+                            mesh.triangle_tets[gen_tri[loop_gens], 1])
+    else:
+        loops = []
+    r = K.shape[1]
+    zi = np.zeros((r, nt), dtype=np.int64)
+    if r:
+        if np.max(np.abs(K)) >= 2**62:
+            raise TopologyError("integer cocycle coefficients overflow int64")
+        Ki = K.astype(np.int64)
+        vi = np.zeros((r, G), dtype=np.int64)
+        vi[:, live] = Ki[src_col[live]].T * sgn[live]
+        zi[:, gen_tri] = vi
+    pairing = (np.stack([loop_holonomy(mesh, z2, lp) for lp in loops], axis=1)
+               if g else np.zeros((0, 0), dtype=np.uint8))
+    tm["lift"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    if g and closedness_defect(mesh, z2, 2, rel).any():
+        raise TopologyError("a Z2 cocycle is not closed (internal error)")
+    if r and closedness_defect(mesh, zi, 0, rel).any():
+        raise TopologyError("an integer cocycle is not closed (internal error)")
+    if g and not np.array_equal(pairing, np.eye(g, dtype=np.uint8)):
+        raise TopologyError("cocycle/loop pairing is not the identity (internal error)")
+    tm["verify"] = time.perf_counter() - t1
+
+    chi = mesh.n_vertices - len(mesh.edges) + nt - m
+    b0 = ncomp
+    b3 = int(np.count_nonzero(~open_comp & ~bad_comp))
+    b1 = h1_rank
+    b2 = chi - b0 + b1 + b3
+    tm["total"] = time.perf_counter() - t0
+    stats = {
+        "generators": int(G), "relations": int(np.count_nonzero(~mesh.boundary_edge_mask)),
+        "reduced_shape": tuple(int(x) for x in R.shape), "peel_rounds": int(peel_rounds),
+        "contractions": int(contractions), "seconds": tm,
+    }
+    return Topology(
+        betti=(int(b0), int(b1), int(b2), int(b3)),
+        euler_characteristic=int(chi),
+        orientable=not bad_comp.any(),
+        h1_rank=int(h1_rank),
+        h1_torsion=torsion,
+        n_z2=int(g),
+        z2_cocycles=z2,
+        z2_loops=tuple(loops),
+        pairing=pairing.astype(np.uint8),
+        integer_cocycles=zi,
+        orientation_character=w1,
+        tet_orientation=eps,
+        n_components=int(ncomp),
+        n_boundary_components=int(mesh.n_boundary_components),
+        closed=bool(mesh.closed),
+        stats=stats,
+    )
