@@ -410,11 +410,31 @@ def mesh_quality(mesh: TetMesh) -> dict:
 
 
 # ---------------------------------------------------------------------- domains
+#: fTetWild may pinch a gap thinner than its edge length (two boundary sheets sharing an edge
+#: or a vertex, or a tube merged with the wall): such a result is remeshed this many times, each
+#: time with edges 0.8 x shorter, before the error reaches the user.
+MESH_RETRIES = 2
+
+
 def _finish(V, F, n_boundary, expected_volume, params, use_cache, name):
     info: dict = {}
     t0 = time.perf_counter()
-    pts, tets = _tetrahedralize_cached(V, F, params, use_cache, info)
-    mesh = validate_domain_mesh(pts, tets, n_boundary, expected_volume, name=name)
+    params = dict(params)
+    for attempt in range(MESH_RETRIES + 1):
+        pts, tets = _tetrahedralize_cached(V, F, params, use_cache, info)
+        try:
+            mesh = validate_domain_mesh(pts, tets, n_boundary, expected_volume, name=name)
+            break
+        except MeshError as exc:
+            if attempt == MESH_RETRIES:
+                raise MeshError(f"{exc} (after {attempt} remeshing attempts with shorter "
+                                "edges)") from exc
+            for key in ("edge_length_fac", "edge_length_abs"):
+                if params.get(key):
+                    params[key] = 0.8 * params[key]
+            if not params.get("edge_length_fac") and not params.get("edge_length_abs"):
+                params["edge_length_fac"] = 0.8 * 0.05
+            info.setdefault("retries", []).append(str(exc).split(":")[0])
     info["total_seconds"] = time.perf_counter() - t0
     return mesh, info
 

@@ -1,0 +1,92 @@
+"""Classes named by loops (issue 3): the Hopf link's real bundles by component, on the committed
+fixture mesh; the Z2 solver against brute force."""
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flatbundle.core import knots as kn
+from flatbundle.core import presets as ps
+from flatbundle.core.mesh import TetMesh
+from flatbundle.core.naming import (
+    NamingError,
+    class_name,
+    holonomy_for_flips,
+    loop_holonomies,
+    solve_gf2,
+)
+from flatbundle.core.pipeline import Pipeline
+
+FIX = Path(__file__).parent / "fixtures"
+
+
+def test_solve_gf2_matches_brute_force():
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        a = rng.integers(0, 2, (3, 4)).astype(np.uint8)
+        b = rng.integers(0, 2, 3).astype(np.uint8)
+        x = solve_gf2(a, b)
+        brute = [np.array(v) for v in itertools.product((0, 1), repeat=4)
+                 if np.array_equal(a.astype(int) @ v % 2, b)]
+        assert (x is None) == (not brute)
+        if x is not None:
+            assert np.array_equal(a.astype(int) @ x % 2, b)
+
+
+def test_dependent_loops_are_refused():
+    H = np.array([[1, 1]], np.uint8)  # both loops see the same generator
+    with pytest.raises(NamingError, match="not independent"):
+        holonomy_for_flips(H, [0])
+
+
+@pytest.fixture(scope="module")
+def hopf():
+    with np.load(FIX / "hopf-link.npz") as z:
+        mesh = TetMesh.from_arrays(z["points"], z["tets"])
+    p = ps.load_preset("hopf-link")
+    curves = ps.preset_curves(p.domain)
+    loops = kn.meridians(curves, p.domain["tube_radius"])
+    return mesh, loops, list(p.domain["names"])
+
+
+def test_hopf_link_classes_named_by_component(hopf):
+    mesh, loops, names = hopf
+    pipe = Pipeline(mesh)
+    assert pipe.topology.h1_rank == 2 and pipe.topology.n_z2 == 2  # 4 real bundles
+    H = loop_holonomies(mesh, pipe.topology.z2_cocycles, loops)
+    assert round(abs(np.linalg.det(H.astype(float)))) % 2 == 1  # meridians generate H_1
+    seen = {}
+    for flips in ([0], [1], [0, 1]):
+        h = holonomy_for_flips(H, flips)
+        name = class_name(H, h, names)
+        assert name == "flip around " + ", ".join(names[j] for j in flips)
+        res = pipe.run(h, order=1, k=3)
+        topo = res.surface.topology()
+        assert topo["watertight"] and topo["boundary_on_dM"] and topo["components"] >= 1
+        assert res.eigenvalues[0] > 0
+        seen[name] = topo
+    assert len(seen) == 3
+    # flipping around one component: the spanning disc of that component, pierced once by
+    # the other one — an annulus with a boundary loop on each tube
+    one = seen["flip around A"]
+    assert one["euler_characteristic"] == 0 and one["boundary_loops"] == 2 and one["orientable"]
+
+
+@pytest.mark.parametrize("name, chi, orientable", [
+    ("trefoil", 0, False),  # Fig. 4 left: a band with three half-twists (Möbius-like)
+    ("trefoil-elongated", -1, True),  # Fig. 4 right: a genus-1 Seifert surface
+])
+def test_trefoil_surfaces_reproduce_fig4(name, chi, orientable):
+    with np.load(FIX / f"{name}.npz") as z:
+        mesh = TetMesh.from_arrays(z["points"], z["tets"])
+    res = Pipeline(mesh).run([1], order=1, k=2)
+    topo = res.surface.topology()
+    assert topo["boundary_loops"] == 1 and topo["components"] == 1
+    assert topo["euler_characteristic"] == chi and topo["orientable"] == orientable
+    assert topo["watertight"] and topo["boundary_on_dM"]
+    if orientable:
+        assert topo["genus"] == 1
+    else:
+        assert topo["crosscaps"] == 2 - chi - 1
