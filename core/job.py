@@ -124,6 +124,31 @@ def _domain_extras(domain, show_surfaces: bool) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _name_generators(pipe, domain) -> list[str] | None:
+    """Rebase the Z2 generators on the domain's named loops (meridians): generator j then
+    flips around component j. None when the domain names no loops."""
+    loops = list(getattr(domain, "loops", None) or [])
+    if not loops:
+        return None
+    return pipe.name_generators(loops, list(getattr(domain, "component_names", [])))
+
+
+def _preset_holonomy(spec: dict, pipe, domain) -> list[int] | None:
+    """The class a preset names (``flip = ["A"]``) in the rebased generators; None (flip
+    every generator) when the source is not a preset or names no flips."""
+    source = spec.get("source") or {}
+    if source.get("kind") != "preset":
+        return None
+    from .naming import holonomy_for_flips, loop_holonomies
+    from .presets import load_preset
+
+    flips = load_preset(source["name"]).flip_indices(domain)
+    if not flips or int(pipe.topology.n_z2) == 0:
+        return None
+    H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
+    return holonomy_for_flips(H, flips)
+
+
 def _generator_names(summary: dict, domain) -> list[str]:
     """Names of the Z2 generators: the core's names if given; for a knot (one component, one
     generator) "flip around <component>"; otherwise "generator i"."""
@@ -175,15 +200,22 @@ def run_job(spec: dict, progress: Progress | None = None,
     if action == "analyze":
         prog("topology", 0.5)
         try:
-            topo = pipeline.Pipeline(mesh, prog, cancel).topology
+            pipe = pipeline.Pipeline(mesh, prog, cancel)
+            topo = pipe.topology
+            names = _name_generators(pipe, domain)
         except pipeline.Cancelled as exc:
             raise JobCancelled("cancelled") from exc
         summary["topology"] = _jsonable(pipeline.topology_summary(mesh, topo))
+        if names is not None:
+            summary["topology"]["generator_names"] = names
     else:
         holonomy = spec.get("holonomy")
         eigen = int(spec.get("eigen", 0))
         pipe = pipeline.Pipeline(mesh, prog, cancel)
         try:
+            names = _name_generators(pipe, domain)
+            if holonomy is None and names is not None and hasattr(domain, "component_names"):
+                holonomy = _preset_holonomy(spec, pipe, domain)
             if int(pipe.topology.n_z2) == 0 and eigen == 0:
                 raise JobError(
                     "This domain has H^1(M; Z2) = 0, so it carries no nontrivial real line "
@@ -201,6 +233,8 @@ def run_job(spec: dict, progress: Progress | None = None,
             raise JobError(msg[:1].upper() + msg[1:] + ".") from exc
         check()
         summary["topology"] = _jsonable(pipeline.topology_summary(mesh, result.topology))
+        if names is not None:
+            summary["topology"]["generator_names"] = names
         summary["holonomy"] = [int(h) for h in result.holonomy]
         summary["eigenvalues"] = [float(x) for x in np.asarray(result.eigenvalues).ravel()]
         surf = result.surface

@@ -87,3 +87,23 @@ def class_name(H: np.ndarray, holonomy: list[int], names: list[str]) -> str:
     t = (h @ H.astype(np.int64)) % 2
     flipped = [names[j] if j < len(names) else f"loop {j}" for j in np.flatnonzero(t)]
     return "flip around " + ", ".join(flipped) if flipped else "flip around no named loop"
+
+
+def dual_basis(cocycles: np.ndarray, H: np.ndarray) -> np.ndarray | None:
+    """Cocycles γ'_j = Σ_i x_ij γ_i (mod 2) with holonomy δ_jl around loop l, when the g loops
+    determine H^1(M;Z2) (H square and invertible over Z2); otherwise None."""
+    g = np.atleast_2d(cocycles).shape[0]
+    if H.shape != (g, g):
+        return None
+    rows = []
+    for j in range(g):
+        target = np.zeros(g, dtype=np.uint8)
+        target[j] = 1
+        x = solve_gf2(H.T, target)
+        if x is None:
+            return None
+        rows.append(x)
+    X = np.array(rows, dtype=np.int64)  # (g, g): row j = coefficients of γ'_j
+    if round(abs(np.linalg.det(X.astype(float)))) % 2 == 0:
+        return None
+    return ((X @ cocycles.astype(np.int64)) % 2).astype(np.uint8)

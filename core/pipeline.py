@@ -89,6 +89,8 @@ class Pipeline:
         self.progress = progress or _noop_progress
         self.cancel = cancel or (lambda: False)
         self._topology = None
+        self._z2_basis: np.ndarray | None = None  # rebased cocycles (name_generators)
+        self.generator_names: list[str] | None = None
         self._bundles: dict[tuple[int, ...], Bundle] = {}
         self._spectra: dict[tuple, Any] = {}
         self.timings: dict[str, float] = {}
@@ -113,6 +115,34 @@ class Pipeline:
             self.progress("topology", 0.0)
             self._topology = self._timed("topology", lambda: compute_topology(self.mesh))
         return self._topology
+
+    @property
+    def z2_basis(self) -> np.ndarray:
+        """(g, nt) the Z2 cocycles the holonomy vector refers to."""
+        return self.topology.z2_cocycles if self._z2_basis is None else self._z2_basis
+
+    def name_generators(self, loops: list[np.ndarray], names: list[str]) -> list[str]:
+        """Choose the Z2 basis dual to named loops (meridians of link components): generator j
+        then flips around loop j only, and is named "flip around <names[j]>". When the loops do
+        not determine a basis, the basis stays and each generator is named by the loops it
+        flips around. Invalidates cached bundles and spectra."""
+        from .naming import class_name, dual_basis, loop_holonomies
+
+        topo = self.topology
+        if topo.n_z2 == 0:
+            self.generator_names = []
+            return []
+        H = loop_holonomies(self.mesh, topo.z2_cocycles, list(loops))
+        rebased = dual_basis(topo.z2_cocycles, H)
+        if rebased is not None:
+            self._z2_basis = rebased
+            self.generator_names = [f"flip around {n}" for n in names[: topo.n_z2]]
+        else:
+            eye = np.eye(topo.n_z2, dtype=int)
+            self.generator_names = [class_name(H, list(row), names) for row in eye]
+        self._bundles.clear()
+        self._spectra.clear()
+        return self.generator_names
 
     def resolve_holonomy(self, holonomy: list[int] | None) -> list[int]:
         """Default: a sign flip around every Z2 generator (CLI contract)."""
@@ -142,7 +172,7 @@ class Pipeline:
             if not any(h):
                 b = trivial_bundle(self.mesh)
             else:
-                phase = z2_phase(self.topology.z2_cocycles, list(h))
+                phase = z2_phase(self.z2_basis, list(h))
                 b = self._timed("bundle", lambda: make_bundle(self.mesh, phase))
             self._bundles[h] = b
         return self._bundles[h]

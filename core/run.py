@@ -13,21 +13,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .mesh import save_mesh
 from .naming import class_name, holonomy_for_flips, loop_holonomies
 from .pipeline import Pipeline, Progress, topology_summary
-
-
-def preset_holonomy(pipe: Pipeline, domain: Any, flips: list[int]) -> tuple[list[int], Any]:
-    """Coefficients of the class flipping around the named loops ``flips`` of ``domain``, and
-    the holonomy matrix of the cocycle basis around all named loops."""
-    topo = pipe.topology
-    H = loop_holonomies(pipe.mesh, topo.z2_cocycles, list(domain.loops))
-    if topo.n_z2 == 0:
-        return [], H
-    if not flips or H.shape[1] == 0:
-        return [1] * topo.n_z2, H
-    return holonomy_for_flips(H, flips), H
 
 
 def run_preset(name: str, out: Path, resolution: str | None = None, order: int | None = None,
@@ -44,11 +34,13 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
     domain = build_preset_domain(preset, resolution=resolution)
     t_mesh = time.perf_counter() - t0
     pipe = Pipeline(domain.mesh, progress=progress)
+    names = list(domain.component_names)
+    generators = pipe.name_generators(list(domain.loops), names)
+    H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
     if holonomy is None:
-        holonomy, H = preset_holonomy(pipe, domain, preset.flip_indices(domain))
-    else:
-        holonomy = pipe.resolve_holonomy(holonomy)
-        H = loop_holonomies(pipe.mesh, pipe.topology.z2_cocycles, list(domain.loops))
+        flips = preset.flip_indices(domain)
+        holonomy = holonomy_for_flips(H, flips) if flips and H.size else None
+    holonomy = pipe.resolve_holonomy(holonomy)
     order = order or preset.order
     k = k or preset.k
     eigen = preset.eigen_index if eigen is None else eigen
@@ -63,7 +55,8 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
         "domain": domain.summary(),
         "info": topology_summary(domain.mesh, pipe.topology),
         "holonomy": list(holonomy),
-        "class": class_name(H, holonomy, list(domain.component_names)),
+        "class": class_name(H, holonomy, names),
+        "generators": generators,
         "loop_holonomy": H.tolist(),
         "order": int(order),
         "dofs": int(result.spectrum.dofs),
@@ -82,8 +75,6 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
 
 
 def _default(x: Any) -> Any:
-    import numpy as np
-
     if isinstance(x, np.generic):
         return x.item()
     if isinstance(x, np.ndarray):

@@ -1,0 +1,237 @@
+"""P1/P2 Lagrange finite elements on tets for the bundle Laplacian (paper §7, stage 4).
+
+A section with global coefficients f^σ reads, in tet τ's trivialization,
+``f_τ = Σ_{σ∈τ} ψ(U_τ,U_σ) f^σ φ_σ`` (CONTRACT). Hence the element matrices enter as
+
+    A[σ,μ] += conj(ψ_τσ) ψ_τμ K^τ_σμ,   B[σ,μ] += conj(ψ_τσ) ψ_τμ M^τ_σμ,
+
+with ``K^τ_σμ = ∫_τ ∇φ_σᵀ G⁻¹ ∇φ_μ √det G dx`` and ``M^τ_σμ = ∫_τ φ_σ φ_μ √det G dx`` in model
+coordinates (metric ``G = mesh.metric``). A and B are Hermitian (real symmetric when every ψ is
+±1), B is positive definite, and A is singular exactly when the bundle has a parallel section.
+
+DOFs: P1 = vertex ids; P2 = vertex ids, then ``n_vertices + edge id`` (edge midpoints); the local
+node order in a tet is its 4 vertices, then its 6 edges in LOCAL_EDGES order.
+
+Euclidean metric: exact element integrals (closed forms through barycentric moments
+``∫_τ λ^α = 6|τ| α!/(|α|+3)!``). Other metrics: a collapsed Gauss–Jacobi (Stroud conical product)
+rule with positive weights, exact to degree 3 (8 points, P1) or 5 (27 points, P2).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from math import factorial
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.special import roots_jacobi
+
+from .mesh import LOCAL_EDGES, TetMesh
+
+__all__ = ["Assembly", "assemble", "element_matrices", "tet_quadrature", "volume"]
+
+
+@dataclass(frozen=True, eq=False)
+class Assembly:
+    """Global stiffness ``A`` and mass ``B`` (CSR, float64 or complex128 Hermitian)."""
+
+    A: sp.csr_matrix
+    B: sp.csr_matrix
+    n_dofs: int
+    tet_dofs: np.ndarray  #: (m,4) for P1, (m,10) for P2: global DOF of each local node
+    order: int
+
+    @property
+    def real(self) -> bool:
+        return not np.iscomplexobj(self.A.data)
+
+
+# ---------------------------------------------------------------------- reference element
+def _p2_quadratic_forms() -> np.ndarray:
+    """Q (10,4,4) symmetric: φ_n = λᵀ Q_n λ (homogeneous in the barycentrics λ)."""
+    Q = np.zeros((10, 4, 4))
+    for i in range(4):  # λi(2λi - 1) = 2λi² - λi Σ_l λl
+        Q[i, i, i] = 1.0
+        for j in range(4):
+            if j != i:
+                Q[i, i, j] = Q[i, j, i] = -0.5
+    for e, (i, j) in enumerate(LOCAL_EDGES):  # 4 λi λj
+        Q[4 + e, i, j] = Q[4 + e, j, i] = 2.0
+    return Q
+
+
+def _moments(deg: int) -> np.ndarray:
+    """E[a,b,...] = (1/|τ|) ∫_τ λ_a λ_b ... (deg indices) = 6 α!/(deg+3)!."""
+    E = np.zeros((4,) * deg)
+    for idx in itertools.product(range(4), repeat=deg):
+        alpha = np.bincount(np.array(idx), minlength=4)
+        E[idx] = 6.0 * np.prod([factorial(a) for a in alpha]) / factorial(deg + 3)
+    return E
+
+
+def _reference(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C, D, Mref): ∇φ_n = Σ_{k,l} C[n,k,l] λ_l ∇λ_k; K^τ = |τ| Σ_kq D[n,m,k,q] ∇λ_k·∇λ_q;
+    M^τ = |τ| Mref (Euclidean)."""
+    E2 = _moments(2)
+    if order == 1:
+        C = np.zeros((4, 4, 4))
+        for n in range(4):
+            C[n, n, :] = 1.0  # ∇λ_n = Σ_l λ_l ∇λ_n
+        Mref = E2
+    elif order == 2:
+        Q = _p2_quadratic_forms()
+        C = 2.0 * Q
+        Mref = np.einsum("nab,mcd,abcd->nm", Q, Q, _moments(4))
+    else:
+        raise ValueError(f"order must be 1 or 2, not {order!r}")
+    D = np.einsum("nkl,mqr,lr->nmkq", C, C, E2)
+    return C, D, Mref
+
+
+_REF = {1: _reference(1), 2: _reference(2)}
+
+
+def tet_quadrature(degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """Conical-product (collapsed Gauss–Jacobi) rule on a tet, exact for polynomials of total
+    degree ≤ ``degree``: barycentric points (q,4) and weights (q,) summing to 1
+    (so ∫_τ f ≈ |τ| Σ w f(λ))."""
+    n = max(1, (degree + 2) // 2)
+    rules = []
+    for a in (2, 1, 0):  # weights (1-u)^a du on [0,1]
+        x, w = roots_jacobi(n, a, 0)
+        rules.append(((1 + x) / 2, w / 2 ** (a + 1)))
+    (u1, w1), (u2, w2), (u3, w3) = rules
+    U1, U2, U3 = (g.ravel() for g in np.meshgrid(u1, u2, u3, indexing="ij"))
+    W = np.einsum("i,j,k->ijk", w1, w2, w3).ravel()
+    x1 = U1
+    x2 = U2 * (1 - U1)
+    x3 = U3 * (1 - U1) * (1 - U2)
+    lam = np.stack([1 - x1 - x2 - x3, x1, x2, x3], axis=1)
+    return lam, W * 6.0
+
+
+# ---------------------------------------------------------------------- geometry
+def _grads_and_volumes(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(m,4,3) barycentric gradients ∇λ_i and (m,) Euclidean volumes (model coordinates)."""
+    e = corners[:, 1:, :] - corners[:, :1, :]
+    c23 = np.cross(e[:, 1], e[:, 2])
+    c31 = np.cross(e[:, 2], e[:, 0])
+    c12 = np.cross(e[:, 0], e[:, 1])
+    det = np.einsum("ij,ij->i", e[:, 0], c23)
+    g = np.empty((len(corners), 4, 3))
+    g[:, 1] = c23 / det[:, None]
+    g[:, 2] = c31 / det[:, None]
+    g[:, 3] = c12 / det[:, None]
+    g[:, 0] = -(g[:, 1] + g[:, 2] + g[:, 3])
+    return g, det / 6.0
+
+
+def _metric_at(mesh: TetMesh, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """G⁻¹ (m,3,3) and √det G (m,) at the point with barycentrics lam (4,) of every tet."""
+    x = np.einsum("i,tid->td", lam, mesh.corners)
+    G = mesh.metric.tensor(x)
+    return np.linalg.inv(G), np.sqrt(np.linalg.det(G))
+
+
+def element_matrices(mesh: TetMesh, order: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Element stiffness K (m,p,p) and mass M (m,p,p) with p = 4 (P1) or 10 (P2)."""
+    C, D, Mref = _REF[order]
+    g, vol = _grads_and_volumes(mesh.corners)
+    p = Mref.shape[0]
+    if mesh.metric.is_euclidean:
+        gram = np.einsum("tkd,tqd->tkq", g, g).reshape(-1, 16)
+        K = (gram * vol[:, None]) @ D.reshape(p * p, 16).T
+        K = K.reshape(-1, p, p)
+        M = vol[:, None, None] * Mref[None]
+        return K, M
+    lam_q, w_q = tet_quadrature(3 if order == 1 else 5)
+    K = np.zeros((mesh.n_tets, p, p))
+    M = np.zeros((mesh.n_tets, p, p))
+    for lam, w in zip(lam_q, w_q, strict=True):
+        Ginv, sdet = _metric_at(mesh, lam)
+        s = w * vol * sdet
+        grad = np.einsum("nkl,l,tkd->tnd", C, lam, g)  # (m,p,3)
+        K += s[:, None, None] * np.einsum("tnd,tde,tme->tnm", grad, Ginv, grad)
+        phi = _basis_values(order, lam)
+        M += s[:, None, None] * np.outer(phi, phi)[None]
+    return K, M
+
+
+def _basis_values(order: int, lam: np.ndarray) -> np.ndarray:
+    if order == 1:
+        return np.asarray(lam, dtype=np.float64)
+    return np.einsum("nab,a,b->n", _p2_quadratic_forms(), lam, lam)
+
+
+def volume(mesh: TetMesh) -> float:
+    """Riemannian volume ∫_M √det G dx (exact sum of tet volumes when Euclidean)."""
+    _, vol = _grads_and_volumes(mesh.corners)
+    if mesh.metric.is_euclidean:
+        return float(vol.sum())
+    lam_q, w_q = tet_quadrature(5)
+    total = np.zeros(mesh.n_tets)
+    for lam, w in zip(lam_q, w_q, strict=True):
+        _, sdet = _metric_at(mesh, lam)
+        total += w * sdet
+    return float((total * vol).sum())
+
+
+# ---------------------------------------------------------------------- assembly
+def tet_dofs(mesh: TetMesh, order: int = 1) -> tuple[np.ndarray, int]:
+    """(m,p) global DOF ids of the local nodes, and the number of DOFs."""
+    if order == 1:
+        return mesh.tets, mesh.n_vertices
+    if order == 2:
+        return np.hstack([mesh.tets, mesh.n_vertices + mesh.tet_edges]), \
+            mesh.n_vertices + len(mesh.edges)
+    raise ValueError(f"order must be 1 or 2, not {order!r}")
+
+
+def _psi_array(psi, order: int, m: int) -> np.ndarray | None:
+    """The (m,p) transition values from an array or a Bundle-like object; None if trivial."""
+    if psi is None:
+        return None
+    if not isinstance(psi, np.ndarray) and hasattr(psi, "psi_vertex"):
+        psi = psi.psi_vertex if order == 1 else psi.psi_p2
+    psi = np.asarray(psi)
+    p = 4 if order == 1 else 10
+    if psi.shape != (m, p):
+        raise ValueError(f"psi must have shape (n_tets, {p}) = {(m, p)} for P{order}, "
+                         f"got {psi.shape}")
+    if np.iscomplexobj(psi):
+        if np.all(psi.imag == 0):
+            psi = psi.real
+        else:
+            return psi.astype(np.complex128)
+    return psi.astype(np.float64)
+
+
+def _csr(dofs: np.ndarray, data: np.ndarray, n: int) -> sp.csr_matrix:
+    """Sum element matrices data (m,p,p) into an n x n CSR matrix."""
+    p = dofs.shape[1]
+    rows = np.repeat(dofs, p, axis=1).ravel()
+    cols = np.tile(dofs, (1, p)).ravel()
+    mat = sp.coo_matrix((data.ravel(), (rows, cols)), shape=(n, n)).tocsr()
+    mat.sum_duplicates()
+    return mat
+
+
+def assemble(mesh: TetMesh, psi=None, order: int = 1) -> Assembly:
+    """Assemble A (stiffness) and B (mass) for the flat bundle given by ``psi``.
+
+    ``psi``: None (trivial bundle), an (m,4) / (m,10) array of ψ(U_τ,U_σ) for the local nodes
+    (P1 / P2), or a Bundle with ``psi_vertex`` / ``psi_p2``. Real (float64) matrices when every ψ
+    is real (±1), complex128 Hermitian otherwise.
+    """
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, not {order!r}")
+    dofs, n = tet_dofs(mesh, order)
+    K, M = element_matrices(mesh, order)
+    ps = _psi_array(psi, order, mesh.n_tets)
+    if ps is not None:
+        w = np.conj(ps)[:, :, None] * ps[:, None, :]
+        K = K * w
+        M = M * w
+    return Assembly(A=_csr(dofs, K, n), B=_csr(dofs, M, n), n_dofs=n, tet_dofs=dofs,
+                    order=order)

@@ -1,0 +1,137 @@
+"""FEM assembly (core/fem.py) against closed forms and invariants."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from flatbundle.core import fem
+from flatbundle.core.mesh import TetMesh
+from flatbundle.core.metric import Metric, hyperbolic_klein
+from flatbundle.core.structured import box_mesh, torus3_mesh
+
+
+class ScaledMetric(Metric):
+    """G = c² I (constant), flagged non-Euclidean so the quadrature path runs."""
+
+    def tensor(self, x: np.ndarray) -> np.ndarray:
+        c = self.params[0]
+        x = np.asarray(x)
+        return np.broadcast_to(c**2 * np.eye(3), x.shape[:-1] + (3, 3)).copy()
+
+
+def with_metric(mesh: TetMesh, metric: Metric) -> TetMesh:
+    return dataclasses.replace(mesh, metric=metric)
+
+
+def test_p2_reference_mass_closed_form() -> None:
+    # classical P2 tet mass matrix (times 420/|τ|): vertex 6, vertex-vertex 1, vertex-adjacent
+    # edge -4, vertex-opposite edge -6, edge 32, adjacent edges 16, opposite edges 8
+    _, _, M = fem._REF[2]
+    got = np.round(420 * M, 10)
+    assert got[0, 0] == 6 and got[0, 1] == 1 and got[0, 4] == -4 and got[0, 9] == -6
+    assert got[4, 4] == 32 and got[4, 5] == 16 and got[4, 9] == 8
+    assert M.sum() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_quadrature_exact(degree: int) -> None:
+    lam, w = fem.tet_quadrature(degree)
+    assert w.sum() == pytest.approx(1.0) and (w > 0).all()
+    from math import factorial
+    for alpha in [(degree, 0, 0, 0), (1, 1, 1, degree - 3), (2, 1, 0, degree - 3)]:
+        exact = 6 * np.prod([factorial(a) for a in alpha]) / factorial(sum(alpha) + 3)
+        got = np.sum(w * np.prod(lam ** np.array(alpha), axis=1))
+        assert got == pytest.approx(exact, rel=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_quadrature_path_matches_exact(order: int) -> None:
+    mesh = box_mesh(2)
+    K, M = fem.element_matrices(mesh, order)
+    K2, M2 = fem.element_matrices(with_metric(mesh, ScaledMetric("scaled", (1.0,))), order)
+    assert np.allclose(K, K2, atol=1e-13) and np.allclose(M, M2, atol=1e-15)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_trivial_bundle_invariants(order: int) -> None:
+    mesh = box_mesh(3, size=(1.0, 2.0, 0.5))
+    asm = fem.assemble(mesh, order=order)
+    A, B = asm.A.toarray(), asm.B.toarray()
+    assert asm.A.dtype == np.float64 and asm.real
+    assert asm.n_dofs == (mesh.n_vertices if order == 1 else mesh.n_vertices + len(mesh.edges))
+    assert asm.tet_dofs.shape == (mesh.n_tets, 4 if order == 1 else 10)
+    assert np.allclose(A, A.T, atol=1e-14) and np.allclose(B, B.T, atol=1e-16)
+    assert np.abs(A @ np.ones(asm.n_dofs)).max() < 1e-12  # constants are harmonic
+    assert np.ones(asm.n_dofs) @ B @ np.ones(asm.n_dofs) == pytest.approx(1.0)  # volume
+    assert np.linalg.eigvalsh(B).min() > 0
+    assert np.linalg.eigvalsh(A).min() > -1e-12
+    # ∫|∇x|² = volume: the coordinate function is in both spaces
+    x = mesh.points[:, 0]
+    if order == 2:
+        x = np.concatenate([x, mesh.points[mesh.edges].mean(1)[:, 0]])
+    assert x @ A @ x == pytest.approx(1.0)
+
+
+def test_bundle_like_object_and_signs() -> None:
+    mesh = torus3_mesh(3)
+    sign = np.where(mesh.corners[:, :, 0] >= 1.0 - 1e-12, -1.0, 1.0)
+
+    @dataclasses.dataclass
+    class FakeBundle:
+        psi_vertex: np.ndarray
+
+        @property
+        def psi_p2(self) -> np.ndarray:
+            return np.hstack([self.psi_vertex, np.ones((len(self.psi_vertex), 6))])
+
+    a1 = fem.assemble(mesh, sign.astype(np.complex128))  # ±1 stored as complex: real result
+    a2 = fem.assemble(mesh, FakeBundle(sign))
+    assert a1.A.dtype == np.float64 and (a1.A != a2.A).nnz == 0
+    assert np.abs(a1.A @ np.ones(a1.n_dofs)).max() > 1e-3  # constants are no longer sections
+    assert fem.assemble(mesh, FakeBundle(sign), order=2).n_dofs == 27 + len(mesh.edges)
+    with pytest.raises(ValueError, match="shape"):
+        fem.assemble(mesh, sign[:, :3])
+
+
+def test_complex_hermitian() -> None:
+    mesh = torus3_mesh(3)
+    psi = np.where(mesh.corners[:, :, 0] >= 1.0 - 1e-12, np.exp(2j * np.pi * 0.3), 1.0)
+    asm = fem.assemble(mesh, psi)
+    A, B = asm.A.toarray(), asm.B.toarray()
+    assert asm.A.dtype == np.complex128 and not asm.real
+    assert np.allclose(A, A.conj().T, atol=1e-14) and np.allclose(B, B.conj().T, atol=1e-16)
+    assert np.linalg.eigvalsh(B).min() > 0 and np.linalg.eigvalsh(A).min() > 1e-3
+
+
+def test_volume_constant_metric() -> None:
+    mesh = box_mesh(2)
+    assert fem.volume(mesh) == pytest.approx(1.0)
+    assert fem.volume(with_metric(mesh, ScaledMetric("scaled", (2.0,)))) == pytest.approx(8.0)
+
+
+def _ball(n: int, r: float) -> TetMesh:
+    """Box mesh of [-1,1]³ mapped radially onto the ball of radius r (cube shells → spheres)."""
+    box = box_mesh(n, size=2.0, origin=(-1.0, -1.0, -1.0))
+    p = box.points
+    nrm = np.linalg.norm(p, axis=1)
+    s = np.where(nrm > 0, np.abs(p).max(1) / np.where(nrm > 0, nrm, 1.0), 0.0)
+    return TetMesh.from_arrays(p * (s * r)[:, None], box.tets)
+
+
+def test_hyperbolic_ball_volume() -> None:
+    # Klein ball of Euclidean radius r = hyperbolic ball of radius ρ = artanh r, volume
+    # π(sinh 2ρ − 2ρ). The inscribed polyhedron misses a thin shell at |x| ≈ r where
+    # √det G = (1 − r²)^(-2): correct for it with the Euclidean deficit.
+    r = 0.5
+    rho = np.arctanh(r)
+    exact = np.pi * (np.sinh(2 * rho) - 2 * rho)
+    errs = []
+    for n in (8, 16):
+        mesh = _ball(n, r)
+        deficit = 4 / 3 * np.pi * r**3 - fem.volume(mesh)
+        vh = fem.volume(with_metric(mesh, hyperbolic_klein(1.0)))
+        errs.append(abs(vh + deficit / (1 - r**2) ** 2 - exact) / exact)
+    assert errs[1] < 2e-4 and errs[1] < errs[0]
