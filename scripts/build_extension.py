@@ -4,7 +4,7 @@
                                                 [--out dist] [--no-download]
 
 1. ``pip download --only-binary=:all: --platform TAG --python-version 3.11 --no-deps`` of the
-   pinned wheels (scipy, pytetwild; never numpy: Blender ships its own) into ``wheels/``
+   pinned wheels (scipy, pytetwild, cvxopt; never numpy: Blender ships its own) into ``wheels/``
    (files already there are reused);
 2. stage the repository in ``build/stage/flatbundle`` with those wheels written into the staged
    ``blender_manifest.toml`` (``wheels`` and ``platforms``; the source manifest stays wheel-free);
@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-WHEELS = {"scipy": "1.15.3", "pytetwild": "0.4.2"}
+WHEELS = {"scipy": "1.15.3", "pytetwild": "0.4.2", "cvxopt": "1.3.2"}
 PYTHON_VERSION = "3.11"
 #: Blender platform -> pip platform tags (pip also accepts older compatible tags of each)
 PLATFORMS = {
