@@ -45,6 +45,19 @@ def child_environment(extra_paths: Iterable[str] = ()) -> dict[str, str]:
     return env
 
 
+_BOOT = """\
+import importlib.util, sys
+root = sys.argv[1]
+spec = importlib.util.spec_from_file_location(
+    "flatbundle", root + "/__init__.py", submodule_search_locations=[root])
+mod = importlib.util.module_from_spec(spec)
+sys.modules["flatbundle"] = mod
+spec.loader.exec_module(mod)
+from flatbundle.core.job import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
 @dataclass
 class JobRunner:
     """One child-process job: :meth:`start`, then :meth:`poll` until ``done``; :meth:`cancel`.
@@ -66,8 +79,11 @@ class JobRunner:
     _read_pos: int = 0
 
     @property
-    def module(self) -> str:
-        return f"{PACKAGE_DIR.name}.core.job"
+    def command(self) -> list[str]:
+        """The child's command line: it imports the package from ``PACKAGE_DIR`` under the
+        name ``flatbundle`` whatever the folder is called (``bl_ext.<repo>.flatbundle`` in
+        Blender, any clone name in development), then runs ``flatbundle.core.job``."""
+        return [self.python, "-c", _BOOT, str(PACKAGE_DIR)]
 
     def start(self) -> JobRunner:
         """Write the spec into a fresh temporary directory and launch the child."""
@@ -78,7 +94,7 @@ class JobRunner:
         err = open(self.workdir / "stderr.txt", "wb")  # noqa: SIM115
         try:
             self.process = subprocess.Popen(
-                [self.python, "-m", self.module, str(spec_path), str(self.workdir)],
+                [*self.command, str(spec_path), str(self.workdir)],
                 cwd=self.workdir, env=child_environment(self.extra_paths),
                 stdin=subprocess.DEVNULL, stdout=out, stderr=err,
                 start_new_session=(os.name == "posix"),

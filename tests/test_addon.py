@@ -407,13 +407,20 @@ def test_job_runner_reports_bad_input_in_one_sentence(tmp_path):
         job.cleanup()
 
 
-def test_job_runner_cancel_leaves_no_process(ring_file):
+def test_job_runner_cancel_leaves_no_process(tmp_path):
+    from flatbundle.core.mesh import save_mesh
+    from flatbundle.core.structured import box_mesh, carve_cells, square_ring_cells
     from flatbundle.flatbundle_addon.runner import JobRunner
 
-    job = JobRunner({"action": "compute", "source": {"kind": "mesh", "path": ring_file},
-                     "k": 4}).start()
+    big = save_mesh(carve_cells(box_mesh(24), 24, square_ring_cells(6, 17, 12)),
+                    tmp_path / "big.npz")  # ~80k tets, k = 60: seconds of work to interrupt
+    job = JobRunner({"action": "compute", "source": {"kind": "mesh", "path": str(big)},
+                     "k": 60}).start()
     pid = job.process.pid
-    time.sleep(0.3)
+    deadline = time.time() + 30
+    while job.stage == "starting" and time.time() < deadline:  # the child is really running
+        job.poll()
+        time.sleep(0.05)
     job.cancel()
     assert job.done and job.cancelled and job.process.poll() is not None
     with pytest.raises(ProcessLookupError):
