@@ -145,7 +145,10 @@ def _preset_holonomy(spec: dict, pipe, domain) -> list[int] | None:
     flips = load_preset(source["name"]).flip_indices(domain)
     if not flips or int(pipe.topology.n_z2) == 0:
         return None
-    H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
+    try:
+        H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
+    except ValueError:  # a named loop leaves the mesh: flip every generator
+        return None
     return holonomy_for_flips(H, flips)
 
 

@@ -132,7 +132,14 @@ class Pipeline:
         if topo.n_z2 == 0:
             self.generator_names = []
             return []
-        H = loop_holonomies(self.mesh, topo.z2_cocycles, list(loops))
+        try:
+            H = loop_holonomies(self.mesh, topo.z2_cocycles, list(loops))
+        except ValueError:  # a loop leaves the mesh (e.g. a meridian crossing a tight wall)
+            if topo.n_z2 == 1 and len(names) == 1:
+                self.generator_names = [f"flip around {names[0]}"]  # the only class there is
+            else:
+                self.generator_names = [f"generator {i + 1}" for i in range(topo.n_z2)]
+            return self.generator_names
         rebased = dual_basis(topo.z2_cocycles, H)
         if rebased is not None:
             self._z2_basis = rebased

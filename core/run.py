@@ -36,7 +36,10 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
     pipe = Pipeline(domain.mesh, progress=progress)
     names = list(domain.component_names)
     generators = pipe.name_generators(list(domain.loops), names)
-    H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
+    try:
+        H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
+    except ValueError:  # a named loop leaves the mesh: classes stay named by index
+        H = np.zeros((pipe.topology.n_z2, 0), dtype=np.uint8)
     if holonomy is None:
         flips = preset.flip_indices(domain)
         holonomy = holonomy_for_flips(H, flips) if flips and H.size else None
@@ -55,7 +58,9 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
         "domain": domain.summary(),
         "info": topology_summary(domain.mesh, pipe.topology),
         "holonomy": list(holonomy),
-        "class": class_name(H, holonomy, names),
+        "class": (class_name(H, holonomy, names) if H.shape[1] else
+                  " + ".join(g for g, h in zip(generators, holonomy, strict=False) if h)
+                  or "trivial"),
         "generators": generators,
         "loop_holonomy": H.tolist(),
         "order": int(order),

@@ -14,7 +14,8 @@ from flatbundle.core.mesh import MeshError, TetMesh
 FIX = Path(__file__).parent / "fixtures"
 FIXTURES = sorted(p.stem for p in FIX.glob("*.npz"))
 #: boundary components and H_1 rank of each fixture domain
-EXPECT = {"unknot": (2, 1), "trefoil": (2, 1), "trefoil-elongated": (2, 1), "hopf-link": (3, 2),
+EXPECT = {"unknot": (2, 1), "unknot-outer": (2, 1), "trefoil": (2, 1), "trefoil-elongated": (2, 1),
+          "hopf-link": (3, 2),
           "solid-torus": (1, 1),
           "double-torus-cube": (1, 2)}
 CONTRACT_PRESETS = ["unknot", "unknot-outer", "trefoil", "trefoil-elongated", "figure-eight",

@@ -90,3 +90,23 @@ def test_trefoil_surfaces_reproduce_fig4(name, chi, orientable):
         assert topo["genus"] == 1
     else:
         assert topo["crosscaps"] == 2 - chi - 1
+
+
+@pytest.mark.parametrize("name, chi, loops", [
+    ("unknot", 1, 1),  # Fig. 4 top: roomy box, the inner membrane (a disc in the hole)
+    ("unknot-outer", 0, 2),  # tight box, thin torus: the outer membrane (annulus to the walls)
+])
+def test_unknot_inner_and_outer_membranes(name, chi, loops):
+    with np.load(FIX / f"{name}.npz") as z:
+        mesh = TetMesh.from_arrays(z["points"], z["tets"])
+    surf = Pipeline(mesh).run([1], order=1, k=2).surface
+    topo = surf.topology()
+    assert (topo["euler_characteristic"], topo["boundary_loops"]) == (chi, loops)
+    assert topo["watertight"] and topo["boundary_on_dM"] and topo["orientable"]
+    radial = np.linalg.norm(surf.vertices[:, :2], axis=1)
+    p = ps.load_preset(name)
+    R, r = p.domain["curve_params"]["radius"], p.domain["tube_radius"]
+    if loops == 1:
+        assert radial.max() < R  # inside the hole of the torus
+    else:
+        assert radial.min() > R and radial.max() > R + r + 0.5 * p.domain["margin_abs"]
