@@ -135,8 +135,11 @@ def cmd_presets(args: argparse.Namespace) -> dict:
     from .presets import list_presets
 
     rows = {p.name: p.description for p in list_presets()}
-    for name in _glued_names():
-        rows.setdefault(name, "closed 3-manifold made by gluing a fundamental polyhedron")
+    if _glued_names():
+        from .gluing import GLUED
+
+        for name, desc in GLUED.items():
+            rows.setdefault(name, desc)
     if not args.json:
         width = max(len(n) for n in rows) if rows else 0
         for name, desc in rows.items():

@@ -73,7 +73,17 @@ def topology_summary(mesh: TetMesh, topo: Any) -> dict:
         "real_line_bundles": 2 ** int(topo.n_z2),
         "components": mesh.n_components,
         "metric": mesh.metric.name,
+        "volume": _volume(mesh),
     }
+
+
+def _volume(mesh: TetMesh) -> float:
+    """Riemannian volume of M in its metric (Euclidean volumes sum exactly)."""
+    if mesh.metric.is_euclidean:
+        return float(mesh.euclidean_volumes.sum())
+    from .fem import volume
+
+    return float(volume(mesh))
 
 
 def _noop_progress(stage: str, fraction: float) -> None:

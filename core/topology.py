@@ -480,6 +480,21 @@ def loop_polyline(mesh: TetMesh, loop: np.ndarray) -> np.ndarray:
     return out
 
 
+def primal_edge_cycle(mesh: TetMesh, loop: np.ndarray) -> np.ndarray:
+    """A closed primal edge path (vertex ids, consecutive ones joined by mesh edges, last
+    joined to first) homotopic to a closed dual loop of tets: for each step τ_i → τ_{i+1} take
+    the lowest vertex of their shared triangle; two consecutive such vertices lie in the common
+    tet τ_{i+1}, so they are equal or joined by one of its edges. This is the H_1 loop as an
+    edge cycle; its holonomy equals that of the dual loop (``loop_holonomy``)."""
+    loop = np.asarray(loop, dtype=np.int64)
+    a, b = loop, np.roll(loop, -1)
+    tri = _step_triangles(mesh, a, b)
+    v = mesh.triangles[tri, 0]
+    keep = v != np.roll(v, 1)
+    v = v[keep] if keep.any() else v[:1]
+    return v
+
+
 def locate_points(mesh: TetMesh, pts: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     """Tet containing each point (barycentric coordinates ≥ -tol), -1 when outside the mesh.
     Candidates are the tets with the nearest barycentres (k-d tree), vectorized."""

@@ -261,3 +261,19 @@ def test_disjoint_union_adds_betti_numbers():
     top = compute_topology(mesh)
     assert top.betti == (2, 1, 0, 0) and top.n_z2 == 1
     check_cocycles(mesh, top)
+
+
+def test_primal_edge_cycles_are_closed_edge_paths_with_the_dual_holonomy():
+    from flatbundle.core.structured import box_mesh, carve_cells, square_ring_cells
+    from flatbundle.core.topology import holonomy_along_polyline, primal_edge_cycle
+
+    mesh = carve_cells(box_mesh(9), 9, square_ring_cells(2, 6, 4))
+    topo = compute_topology(mesh)
+    edges = {tuple(e) for e in mesh.edges.tolist()}
+    for j, loop in enumerate(topo.z2_loops):
+        cyc = primal_edge_cycle(mesh, loop)
+        pairs = np.sort(np.stack([cyc, np.roll(cyc, -1)], 1), 1)
+        assert all(tuple(p) in edges for p in pairs.tolist())  # a closed edge path
+        # its holonomy, measured independently along the polyline of its vertices
+        hol = holonomy_along_polyline(mesh, topo.z2_cocycles, mesh.points[cyc])
+        assert np.array_equal(hol, topo.pairing[:, j])
