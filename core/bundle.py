@@ -59,10 +59,12 @@ class Bundle:
         return bool(np.all(self.psi_vertex == 1) and np.all(self.psi_edge == 1))
 
 
-def _star_potential(n_nodes: int, a: np.ndarray, b: np.ndarray, w: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray]:
+def _star_potential(n_nodes: int, a: np.ndarray, b: np.ndarray, w: np.ndarray,
+                    wrap: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Potential p (turns) on star nodes with p[b] - p[a] = w on links, gauged to 0 at the
-    lowest node of each connected star; returns (p, residual per link mod 1 in [-½, ½))."""
+    lowest node of each connected star; returns (p, residual per link mod 1 in [-½, ½)).
+    ``wrap=False``: p and the residual are not reduced mod 1 (additive potentials, e.g. of
+    integer cochains: exact in float64 for integer w)."""
     g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes)).tocsr()
     _, lab = connected_components(g, directed=False)
     _, roots = np.unique(lab, return_index=True)  # lowest node of each component
@@ -97,6 +99,8 @@ def _star_potential(n_nodes: int, a: np.ndarray, b: np.ndarray, w: np.ndarray
             break
         acc = acc + acc[anc]
         anc = nxt
+    if not wrap:
+        return acc, acc[b] - acc[a] - w
     p = np.mod(acc, 1.0)
     res = np.mod(p[b] - p[a] - w + 0.5, 1.0) - 0.5
     return p, res

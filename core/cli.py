@@ -119,6 +119,8 @@ def cmd_surface(args: argparse.Namespace) -> dict:
 
     mesh = resolve_mesh(args.mesh, args.resolution)
     pipe = Pipeline(mesh)
+    if getattr(args, "cut", False):
+        return _cut_surface(args, pipe, write_surface)
     h = pipe.resolve_holonomy(_holonomy(args.holonomy))
     k = max(args.k, args.eigen + 1)
     surf = pipe.surface(h, args.order, k, args.eigen)
@@ -126,6 +128,25 @@ def cmd_surface(args: argparse.Namespace) -> dict:
     out: dict[str, Any] = {"eigenvalue": float(spec.eigenvalues[args.eigen])}
     out.update(surf.topology())
     out["holonomy"] = h
+    if args.out:
+        out["file"] = str(write_surface(args.out, surf))
+    return out
+
+
+def _cut_surface(args: argparse.Namespace, pipe: Any, write_surface: Any) -> dict:
+    """``surface --cut``: the harmonic cut S_φ of integer generator ``--generator`` (§10.3)."""
+    from .cuts import cut_surface, harmonic_potential
+
+    zi = pipe.topology.integer_cocycles
+    if not 0 <= args.generator < len(zi):
+        raise ValueError(f"--generator {args.generator} is out of range: H^1(M;Z) has rank "
+                         f"{len(zi)}")
+    hc = harmonic_potential(pipe.mesh, zi[args.generator])
+    surf = cut_surface(pipe.mesh, hc, args.phi)
+    out: dict[str, Any] = {"cut": True, "generator": int(args.generator),
+                           "phi": float(args.phi), "harmonic_energy": hc.energy,
+                           "harmonic_residual": hc.residual}
+    out.update(surf.topology())
     if args.out:
         out["file"] = str(write_surface(args.out, surf))
     return out
@@ -204,6 +225,12 @@ def build_parser() -> argparse.ArgumentParser:
     solve_opts(sp)
     sp.add_argument("--eigen", type=int, default=0, help="eigenfunction index (0 = lowest)")
     sp.add_argument("--out", default=None, help="write the surface (.ply or .obj)")
+    sp.add_argument("--cut", action="store_true",
+                    help="write the harmonic cut {u = phi mod 1} of an integer class (paper "
+                         "§10.3) instead of an eigenfunction's zero set")
+    sp.add_argument("--phi", type=float, default=0.0, help="level of the cut, mod 1")
+    sp.add_argument("--generator", type=int, default=0,
+                    help="index of the integer generator (topology.integer_cocycles) for --cut")
     sp.set_defaults(func=cmd_surface)
 
     sp = sub.add_parser("presets", help="list the built-in domains and presets")

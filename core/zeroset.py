@@ -137,7 +137,8 @@ class ZeroSurface:
         orientable, genus (sum over orientable components of (2 - χ_c - b_c)/2) and/or crosscaps
         (sum over non-orientable components of 2 - χ_c - b_c), watertight, boundary_on_dM,
         display_vertices, display_triangles, dropped_degenerate_triangles,
-        max_weld_discrepancy, order."""
+        max_weld_discrepancy, order, max_mean_curvature, mean_abs_mean_curvature (see
+        :meth:`_curvature`)."""
         if self._topology is None:
             top, bedges = _surface_topology(self.welded_triangles)
             top["area"] = self.area
@@ -147,8 +148,23 @@ class ZeroSurface:
                        dropped_degenerate_triangles=int(self.dropped_degenerate_triangles),
                        max_weld_discrepancy=float(self.max_weld_discrepancy),
                        order=int(self.order))
+            top.update(self._curvature())
             self._topology = top
         return dict(self._topology)
+
+    def _curvature(self) -> dict[str, float | None]:
+        """Mean curvature H = (κ1+κ2)/2 of the display surface (core/curvature.py): cotangent
+        formula after 10 Taubin smoothing steps (marching-tets vertex jitter makes raw vertex
+        curvature O(1) noisy), interior vertices not adjacent to the boundary; max |H| and the
+        area-weighted mean |H|. None when the metric is not Euclidean (model coordinates would
+        mislead) or no vertex qualifies."""
+        from .curvature import mean_curvature_stats
+
+        if self.mesh is not None and not self.mesh.metric.is_euclidean:
+            return {"max_mean_curvature": None, "mean_abs_mean_curvature": None}
+        st = mean_curvature_stats(self.vertices, self.triangles, exclude_rings=1, smooth=10)
+        return {"max_mean_curvature": st["max_abs_mean_curvature"],
+                "mean_abs_mean_curvature": st["mean_abs_mean_curvature"]}
 
     def _boundary_on_dM(self, bedges: np.ndarray) -> bool:
         """Every boundary edge's two crossings have node pairs spanning a boundary triangle of M
