@@ -4,6 +4,8 @@ the first eigenvalue of the nontrivial real bundle (P1) when the spectrum module
 Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_meshing.py [--threads 2] [--quick]
 [--preset trefoil] [--levels]``. Meshing is not cached here. ``--levels`` times the named
 resolutions (coarse, preview, default, fine) instead of the settings grid.
+``--presets [--resolutions coarse,preview]`` prints the per-preset table (every preset at each
+resolution: seconds, tets, minimum dihedral angle, radius ratio, remeshing retries).
 """
 
 from __future__ import annotations
@@ -26,17 +28,38 @@ QUICK = [(0.05, 2, 10.0), (0.05, 5, 20.0), (0.035, 5, 20.0)]
 
 
 def first_eigenvalue(mesh) -> float | None:
-    """λ1 of the Z2 bundle flipping around the knot's meridian (P1), or None if the
-    topology / bundle / spectrum modules are not available yet."""
+    """λ1 of the Z2 bundle flipping around every generator (P1), or None if the pipeline is
+    not available."""
     try:
-        from flatbundle.core.bundle import make_bundle, z2_phase
-        from flatbundle.core.spectrum import compute_spectrum
-        from flatbundle.core.topology import compute_topology
+        from flatbundle.core.pipeline import Pipeline
     except ImportError:
         return None
-    topo = compute_topology(mesh)
-    b = make_bundle(mesh, z2_phase(topo.z2_cocycles, [1] * topo.z2_cocycles.shape[0]))
-    return float(compute_spectrum(mesh, b, order=1, k=2).eigenvalues[0])
+    return float(Pipeline(mesh).spectrum([1], 1, 4).eigenvalues[0])
+
+
+def preset_table(resolutions: list[str], threads: int, names: list[str] | None) -> None:
+    """Every preset (or ``names``) at each resolution, uncached."""
+    print(f"{'preset':24s} {'res':8s} {'sec':>6s} {'tets':>7s} {'mindih':>7s} {'rr_min':>7s} "
+          f"{'rr_mean':>7s} {'volerr':>8s} retries", flush=True)
+    for p in ps.list_presets():
+        if names and p.name not in names:
+            continue
+        for res in resolutions:
+            t0 = time.perf_counter()
+            try:
+                d = ps.build_preset_domain(p, resolution=res, use_cache=False,
+                                           num_threads=threads)
+            except Exception as exc:  # report and continue
+                print(f"{p.name:24s} {res:8s} failed after {time.perf_counter() - t0:.1f}s: "
+                      f"{exc}", flush=True)
+                continue
+            sec = time.perf_counter() - t0
+            q = dm.mesh_quality(d.mesh)
+            s = d.summary()
+            print(f"{p.name:24s} {res:8s} {sec:6.1f} {d.mesh.n_tets:7d} "
+                  f"{q['min_dihedral_deg']:7.2f} {q['radius_ratio_min']:7.4f} "
+                  f"{q['radius_ratio_mean']:7.3f} {s['volume_rel_error']:8.1e} "
+                  f"{len(d.info.get('retries', []))}", flush=True)
 
 
 def surface_of(preset: ps.Preset) -> tuple[np.ndarray, np.ndarray]:
@@ -53,7 +76,13 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--levels", action="store_true")
     ap.add_argument("--no-eigen", action="store_true")
+    ap.add_argument("--presets", nargs="*", default=None,
+                    help="per-preset table (all presets, or the ones named)")
+    ap.add_argument("--resolutions", default="coarse,preview")
     a = ap.parse_args()
+    if a.presets is not None:
+        preset_table(a.resolutions.split(","), a.threads, a.presets)
+        return
     p = ps.load_preset(a.preset)
     print(f"preset {p.name}, {a.threads} fTetWild threads")
     hdr = (f"{'setting':28s} {'sec':>6s} {'tets':>7s} {'mindih':>7s} {'rr_min':>7s} "

@@ -495,6 +495,55 @@ def _bounds(surfaces) -> tuple[np.ndarray, np.ndarray]:
     return P.min(0), P.max(0)
 
 
+def container_box(surfaces, margin: float = 0.25, margin_abs: float | None = None,
+                  box=None) -> tuple[np.ndarray, np.ndarray]:
+    """The box (lo, hi): given, or the surfaces' bounding box grown by ``margin_abs`` or by
+    ``margin`` × its largest side on every side; checked to contain the surfaces."""
+    lo, hi = _bounds(surfaces)
+    if box is None:
+        m = margin_abs if margin_abs is not None else margin * float((hi - lo).max())
+        if m <= 0:
+            raise MeshError(f"box margin must be positive, got {m}")
+        return lo - m, hi + m
+    blo, bhi = np.asarray(box[0], float), np.asarray(box[1], float)
+    gap = min((lo - blo).min(), (bhi - hi).min())
+    if gap <= 0:
+        raise MeshError(f"the surface reaches outside its box {blo.tolist()}–{bhi.tolist()} "
+                        f"(surface bounds {lo.tolist()}–{hi.tolist()}); enlarge the box")
+    return blo, bhi
+
+
+#: icosphere levels of the ball container (20·4^s triangles). fTetWild preserves every facet
+#: within its envelope, so a finer ball costs a lot: Hopf link preset, preview, 2 threads:
+#: s = 2 (320 triangles) 9.7 s / 11.6k tets, s = 3 (1280) 21.3 s / 11.9k tets.
+BALL_SUBDIVISIONS = 2
+
+
+def icosphere_inradius(radius: float, subdivisions: int) -> float:
+    """Distance from the center to the nearest facet plane of :func:`sphere_surface`."""
+    V, F = sphere_surface([0.0, 0.0, 0.0], radius, subdivisions)
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    return float(np.abs(np.einsum("ij,ij->i", n / np.linalg.norm(n, axis=1, keepdims=True),
+                                  V[F[:, 0]])).min())
+
+
+def container_ball(surfaces, radius: float | None = None, center=None, margin: float = 0.25,
+                   subdivisions: int = BALL_SUBDIVISIONS) -> tuple[np.ndarray, float]:
+    """The ball (center, radius): given, or centered on the surfaces' bounding box with radius
+    (1 + margin) × the farthest vertex; checked to contain the surfaces inside the polyhedral
+    (icosphere) ball."""
+    lo, hi = _bounds(surfaces)
+    c = 0.5 * (lo + hi) if center is None else np.asarray(center, float)
+    P = np.concatenate([np.asarray(V, float) for V, _ in surfaces])
+    far = float(np.linalg.norm(P - c, axis=1).max())
+    if radius is None:
+        radius = (1 + margin) * far
+    if far >= icosphere_inradius(radius, subdivisions):
+        raise MeshError(f"the surface reaches outside its ball (radius {radius:g}, farthest "
+                        f"surface point {far:g} from the center); enlarge the ball")
+    return c, float(radius)
+
+
 def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                       margin: float = 0.25, margin_abs: float | None = None,
                       box: tuple[Sequence[float], Sequence[float]] | None = None,
@@ -502,18 +551,7 @@ def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                       name: str = "complement", **kw) -> Domain:
     """Complement of closed surfaces in a box: the given ``box`` = (lo, hi), or the surfaces'
     bounding box grown by ``margin_abs`` or by ``margin`` × its largest side on every side."""
-    lo, hi = _bounds(surfaces)
-    if box is None:
-        m = margin_abs if margin_abs is not None else margin * float((hi - lo).max())
-        if m <= 0:
-            raise MeshError(f"box margin must be positive, got {m}")
-        blo, bhi = lo - m, hi + m
-    else:
-        blo, bhi = np.asarray(box[0], float), np.asarray(box[1], float)
-        gap = min((lo - blo).min(), (bhi - hi).min())
-        if gap <= 0:
-            raise MeshError(f"the surface reaches outside its box {blo.tolist()}–{bhi.tolist()} "
-                            f"(surface bounds {lo.tolist()}–{hi.tolist()}); enlarge the box")
+    blo, bhi = container_box(surfaces, margin, margin_abs, box)
     overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     return _complement(box_surface(blo, bhi), surfaces, "box-complement", resolution,
                        use_cache, name, overrides, box=(blo, bhi), **kw)
@@ -521,22 +559,13 @@ def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
 
 def complement_in_ball(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                        radius: float | None = None, center: Sequence[float] | None = None,
-                       margin: float = 0.25, subdivisions: int = 3,
+                       margin: float = 0.25, subdivisions: int = BALL_SUBDIVISIONS,
                        resolution: str | dict | None = None, use_cache: bool = True,
                        name: str = "complement", **kw) -> Domain:
-    """Complement of closed surfaces in a ball (an icosphere): given ``radius``/``center``, or
-    centered on the surfaces' bounding box with radius (1 + margin) × the farthest vertex."""
-    lo, hi = _bounds(surfaces)
-    c = 0.5 * (lo + hi) if center is None else np.asarray(center, float)
-    P = np.concatenate([np.asarray(V, float) for V, _ in surfaces])
-    far = float(np.linalg.norm(P - c, axis=1).max())
-    if radius is None:
-        radius = (1 + margin) * far
-    # the inscribed polyhedron sits inside the sphere by ~ (1 - cos(edge angle / 2))
-    inner = radius * (1 - 0.5 * (1.1 / 2**subdivisions) ** 2)
-    if far >= inner:
-        raise MeshError(f"the surface reaches outside its ball (radius {radius:g}, farthest "
-                        f"surface point {far:g} from the center); enlarge the ball")
+    """Complement of closed surfaces in a ball (an icosphere, ``BALL_SUBDIVISIONS`` levels by
+    default): given ``radius``/``center``, or centered on the surfaces' bounding box with radius
+    (1 + margin) × the farthest vertex."""
+    c, radius = container_ball(surfaces, radius, center, margin, subdivisions)
     overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     return _complement(sphere_surface(c, radius, subdivisions), surfaces, "ball-complement",
                        resolution, use_cache, name, overrides, ball=(c, float(radius)), **kw)
@@ -556,14 +585,22 @@ def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int =
         raise MeshError(f"{len(names)} names for {len(curves)} components")
     kn.check_tube_clearance(curves, radius, names)
     tubes = [kn.tube_surface(c, radius, segments) for c in curves]
-    extra = dict(curves=curves, tube_radius=float(radius), loops=kn.meridians(curves, radius),
-                 component_names=names)
+    extra = dict(curves=curves, tube_radius=float(radius), component_names=names)
+    mesh_kw = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     if container == "box":
-        return complement_in_box(tubes, resolution=resolution, use_cache=use_cache, name=name,
-                                 **extra, **kw)
+        box = container_box(tubes, kw.pop("margin", 0.25), kw.pop("margin_abs", None),
+                            kw.pop("box", None))
+        loops = kn.meridians(curves, radius, box=box)
+        return complement_in_box(tubes, box=box, resolution=resolution, use_cache=use_cache,
+                                 name=name, loops=loops, **extra, **mesh_kw, **kw)
     if container == "ball":
-        return complement_in_ball(tubes, resolution=resolution, use_cache=use_cache,
-                                  name=name, **extra, **kw)
+        sub = kw.pop("subdivisions", BALL_SUBDIVISIONS)
+        c, R = container_ball(tubes, kw.pop("radius", None), kw.pop("center", None),
+                              kw.pop("margin", 0.25), sub)
+        loops = kn.meridians(curves, radius, ball=(c, icosphere_inradius(R, sub)))
+        return complement_in_ball(tubes, radius=R, center=c, subdivisions=sub,
+                                  resolution=resolution, use_cache=use_cache, name=name,
+                                  loops=loops, **extra, **mesh_kw, **kw)
     raise MeshError(f"container must be 'box' or 'ball', not {container!r}")
 
 

@@ -223,3 +223,19 @@ def test_live_unknot_complement_and_cache(tmp_path, monkeypatch):
     s = d2.summary()
     assert s["mesh"]["boundary_components"] == 2 and s["volume_rel_error"] < 0.01
     assert s["components"] == ["K"] and s["n_loops"] == 1
+
+
+def test_icosphere_inradius_and_ball_container():
+    """The polyhedral ball's inradius is R cos(θ), θ the largest facet's angular radius; a
+    surface that fits the sphere but not the polyhedron is rejected."""
+    for s in (1, 2, 3):
+        r_in = dm.icosphere_inradius(2.0, s)
+        V, F = dm.sphere_surface([0, 0, 0], 2.0, s)
+        # every vertex is on the sphere, every facet plane at least r_in from the center
+        np.testing.assert_allclose(np.linalg.norm(V, axis=1), 2.0)
+        assert 2.0 * (1 - 0.5 * (1.3 / 2**s) ** 2) < r_in < 2.0
+    box = dm.box_surface([-1, -1, -1], [1, 1, 1])
+    c, R = dm.container_ball([box], margin=0.25, subdivisions=2)
+    assert R == pytest.approx(1.25 * 3**0.5) and np.allclose(c, 0)
+    with pytest.raises(MeshError, match="outside its ball"):
+        dm.container_ball([box], radius=1.01 * 3**0.5, subdivisions=1)

@@ -123,3 +123,97 @@ def test_every_preset_tube_is_embedded():
             continue
         cs = preset_curves(p.domain)
         kn.check_tube_clearance(cs, p.domain["tube_radius"])
+
+
+# ---------------------------------------------------------------------- knot types (Δ(t))
+#: Alexander polynomials from the knot tables (lowest degree first, up to ±t^k); for links the
+#: one-variable polynomial, Δ_L(t) = (t−1)·Δ(t,…,t) by Torres: Hopf (1−t), T(2,4) (1−t)(1+t²),
+#: Whitehead (1−t)³, Borromean (1−t)⁴ — nonzero, so none of these links is split.
+ALEXANDER = {
+    "unknot": [1],
+    "trefoil": [1, -1, 1],
+    "figure-eight": [1, -3, 1],
+    "cinquefoil": [1, -1, 1, -1, 1],
+    "knot-5-2": [2, -3, 2],
+    "hopf-link": [1, -1],
+    "torus-link-2-4": [1, -1, 1, -1],
+    "whitehead-link": [1, -3, 3, -1],
+    "borromean-rings": [1, -4, 6, -4, 1],
+}
+
+
+@pytest.mark.parametrize("name", sorted(ALEXANDER))
+def test_alexander_polynomial_of_every_family(name):
+    cs = kn.make_curves(name)
+    assert kn.alexander_polynomial(cs) == ALEXANDER[name]
+    for c in cs:  # every link component is itself unknotted
+        if len(cs) > 1:
+            assert kn.alexander_polynomial([c]) == [1]
+
+
+def test_alexander_polynomial_torus_knots_and_projections():
+    # T(2,7) = 7_1: (t^14 − 1)(t − 1)/((t^2 − 1)(t^7 − 1)); T(3,4) = 8_19
+    assert kn.alexander_polynomial(kn.torus_knot(2, 7)) == [1, -1, 1, -1, 1, -1, 1]
+    assert kn.alexander_polynomial(kn.torus_knot(3, 4)) == [1, -1, 0, 1, 0, -1, 1]
+    for seed in (1, 2, 3):  # independent of the projection direction
+        assert kn.alexander_polynomial(kn.make_curves("knot-5-2"), seed=seed) == [2, -3, 2]
+        assert kn.alexander_polynomial(kn.make_curves("figure-eight"), seed=seed) == [1, -3, 1]
+
+
+def test_alexander_polynomial_split_link_and_mirror():
+    a, = kn.unknot(1.0, 64)
+    assert kn.alexander_polynomial([a, a + [5.0, 0, 0]]) == [0]  # split unlink
+    (t,) = kn.trefoil()
+    assert kn.alexander_polynomial([t * [1, 1, -1]]) == [1, -1, 1]  # mirror: same Δ
+
+
+def test_normalize_laurent():
+    assert kn.normalize_laurent([0, 0, -2, 3, -2, 0]) == [2, -3, 2]
+    assert kn.normalize_laurent([0, 0]) == [0]
+
+
+@pytest.mark.parametrize("name", ["hopf-link", "torus-link-2-4", "whitehead-link",
+                                  "borromean-rings"])
+def test_diagram_linking_numbers_match_gauss_integral(name):
+    cs = kn.make_curves(name)
+    L = kn.diagram_linking_numbers(cs)
+    for i in range(len(cs)):
+        for j in range(i + 1, len(cs)):
+            assert L[i, j] == round(kn.linking_number(cs[i], cs[j]))
+            assert abs(L[i, j]) == LINKING[name][0 if len(cs) == 2 else i + j - 1]
+
+
+# ---------------------------------------------------------------------- meridians in containers
+def _tight_box(cs, r, m, margin_abs):
+    from flatbundle.core.domains import container_box
+
+    return container_box([kn.tube_surface(c, r, m) for c in cs], margin_abs=margin_abs)
+
+
+def test_meridian_stays_inside_a_tight_box():
+    """Preset unknot-outer: tube r = 0.15, box only 0.1 beyond the tube. The meridian shrinks
+    to fit between the tube and the walls, and still links the knot once."""
+    cs, r = kn.unknot(1.0), 0.15
+    lo, hi = _tight_box(cs, r, 12, 0.1)
+    (m,) = kn.meridians(cs, r, box=(lo, hi))
+    assert (m > lo).all() and (m < hi).all()
+    assert min((m - lo).min(), (hi - m).min()) > 0.02
+    assert kn._segment_distance(m, cs).min() > r + 0.02
+    assert abs(kn.linking_number(m, cs[0])) == pytest.approx(1, abs=0.02)
+    with pytest.raises(MeshError, match="no room for a meridian"):
+        kn.meridians(cs, r, box=_tight_box(cs, r, 12, 0.002))
+
+
+def test_meridians_inside_ball_and_away_from_other_tubes():
+    from flatbundle.core.domains import container_ball, icosphere_inradius
+
+    cs, r = kn.hopf_link(), 0.3
+    tubes = [kn.tube_surface(c, r, 12) for c in cs]
+    c, R = container_ball(tubes, margin=0.05, subdivisions=2)
+    ball = (c, icosphere_inradius(R, 2))
+    ms = kn.meridians(cs, r, ball=ball)
+    for k, m in enumerate(ms):
+        assert np.linalg.norm(m - c, axis=1).max() < ball[1]
+        assert kn._segment_distance(m, cs).min() > r
+        lk = [kn.linking_number(m, x) for x in cs]
+        np.testing.assert_allclose(np.abs(lk), np.eye(2)[k], atol=0.02)
