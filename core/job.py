@@ -12,7 +12,8 @@ The spec (all keys but ``source`` optional)::
              | {"kind": "surface", "path": "surface.npz", "name": "Torus"}  # vertices, triangles
              | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
      "domain": "solid" | "box" | "ball", "resolution": float | null,
-     "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null}
+     "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null,
+     "cut": false}  # compute: also the harmonic cut of the class (paper §10.3)
 
 :func:`run_job` is the same job in-process (the add-on's blocking ``execute()``): it returns
 ``(summary, arrays)``.
@@ -121,6 +122,11 @@ def _domain_extras(domain, show_surfaces: bool) -> dict[str, np.ndarray]:
             arr = None
         if arr is not None and arr.shape == (2, 3):
             arrays["box"] = arr
+    ball = getattr(domain, "ball", None)
+    if ball is not None:
+        center, radius = ball
+        arrays["ball"] = np.append(np.asarray(center, dtype=np.float64).ravel()[:3],
+                                   float(radius))
     return arrays
 
 
@@ -139,7 +145,7 @@ def _preset_holonomy(spec: dict, pipe, domain) -> list[int] | None:
     source = spec.get("source") or {}
     if source.get("kind") != "preset":
         return None
-    from .naming import holonomy_for_flips, loop_holonomies
+    from .naming import NamingError, holonomy_for_flips, loop_holonomies
     from .presets import load_preset
 
     flips = load_preset(source["name"]).flip_indices(domain)
@@ -149,7 +155,65 @@ def _preset_holonomy(spec: dict, pipe, domain) -> list[int] | None:
         H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
     except ValueError:  # a named loop leaves the mesh: flip every generator
         return None
-    return holonomy_for_flips(H, flips)
+    try:
+        return holonomy_for_flips(H, flips)
+    except NamingError:  # the named loops are dependent: flip every generator
+        return None
+
+
+def _cut_cocycle(pipe, domain, holonomy: list[int]) -> tuple[np.ndarray | None, str | None]:
+    """An integer cocycle lifting the Z2 class Σ h_j γ_j (γ = ``pipe.z2_basis``), or
+    (None, sentence why not).
+
+    When the Z2 basis was rebased to the domain's named loops (generator j flips around loop j
+    only), the lift is Σ h_j c_j with c_j the integer cocycles dual to the same loops
+    (:func:`naming.integer_dual_basis`): period h_j ∈ {0, 1} around loop j. Otherwise a lift
+    c = Σ a_k c_k of ``topology.integer_cocycles`` is solved over Z2 from the holonomies around
+    the topology's dual loops (which detect H^1(M;Z2)); none exists when the class has a
+    nonzero Bockstein (even torsion in H_1)."""
+    from .naming import integer_dual_basis, integer_loop_holonomies, solve_gf2
+    from .topology import loop_holonomy
+
+    topo = pipe.topology
+    h = np.asarray(holonomy, dtype=np.int64)
+    if not h.any():
+        return None, "The trivial class has no cut."
+    Z = np.atleast_2d(np.asarray(topo.integer_cocycles, dtype=np.int64))
+    if Z.shape[0] == 0:
+        return None, ("H_1 of this domain is all torsion, so the chosen class does not lift to "
+                      "an integer class and has no harmonic cut.")
+    loops = list(getattr(domain, "loops", None) or [])
+    if loops and pipe.z2_basis is not topo.z2_cocycles and len(loops) == len(h):
+        try:
+            C = integer_dual_basis(Z, integer_loop_holonomies(pipe.mesh, Z, loops))
+        except ValueError:  # a loop leaves the mesh
+            C = None
+        if C is not None:
+            return h @ C, None
+    z2_loops = list(topo.z2_loops)
+    t = np.array([(h @ loop_holonomy(pipe.mesh, pipe.z2_basis, lp).astype(np.int64)) % 2
+                  for lp in z2_loops], dtype=np.uint8)
+    Hint = np.stack([loop_holonomy(pipe.mesh, Z, lp, integer=True) for lp in z2_loops], axis=1)
+    a = solve_gf2((Hint % 2).T.astype(np.uint8), t)
+    if a is None:
+        torsion = ", ".join(f"Z{x}" for x in topo.h1_torsion) or "torsion"
+        return None, (f"The chosen class does not lift to an integer class (H_1 has {torsion}), "
+                      "so no harmonic cut was computed.")
+    return a.astype(np.int64) @ Z, None
+
+
+def _harmonic_cut(pipe, domain, holonomy: list[int], phi: float = 0.5):
+    """(cut surface or None, note or None): the level set {u ≡ φ mod 1} of the harmonic
+    multivalued potential of the class's integer lift (core/cuts.py, paper §10.3)."""
+    from .cuts import cut_surface, harmonic_potential
+
+    cocycle, note = _cut_cocycle(pipe, domain, holonomy)
+    if cocycle is None:
+        return None, note
+    surf = cut_surface(pipe.mesh, harmonic_potential(pipe.mesh, cocycle), phi)
+    if len(surf.triangles) == 0:
+        return None, "The harmonic cut of the chosen class is empty on this mesh."
+    return surf, None
 
 
 def _generator_names(summary: dict, domain) -> list[str]:
@@ -206,11 +270,13 @@ def run_job(spec: dict, progress: Progress | None = None,
             pipe = pipeline.Pipeline(mesh, prog, cancel)
             topo = pipe.topology
             names = _name_generators(pipe, domain)
+            initial = _preset_holonomy(spec, pipe, domain) if names is not None else None
         except pipeline.Cancelled as exc:
             raise JobCancelled("cancelled") from exc
         summary["topology"] = _jsonable(pipeline.topology_summary(mesh, topo))
         if names is not None:
             summary["topology"]["generator_names"] = names
+        summary["holonomy"] = initial if initial is not None else [1] * int(topo.n_z2)
     else:
         holonomy = spec.get("holonomy")
         eigen = int(spec.get("eigen", 0))
@@ -244,6 +310,18 @@ def run_job(spec: dict, progress: Progress | None = None,
         summary["surface"] = _jsonable(surf.topology())
         arrays["surface_vertices"] = np.asarray(surf.vertices, dtype=np.float64)
         arrays["surface_triangles"] = np.asarray(surf.triangles, dtype=np.int64)
+        if spec.get("cut"):
+            prog("cut", 0.9)
+            try:
+                cut, note = _harmonic_cut(pipe, domain, summary["holonomy"])
+            except (ValueError, MeshError) as exc:  # CutError, a loop leaving the mesh
+                cut, note = None, f"The harmonic cut could not be computed ({exc})."
+            if cut is None:
+                summary.setdefault("notes", []).append(note)
+            else:
+                summary["cut"] = _jsonable(cut.topology())
+                arrays["cut_vertices"] = np.asarray(cut.vertices, dtype=np.float64)
+                arrays["cut_triangles"] = np.asarray(cut.triangles, dtype=np.int64)
     summary["generators"] = _generator_names(summary["topology"], domain)
     summary["seconds"] = time.perf_counter() - t0
     progress("done", 1.0)

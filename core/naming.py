@@ -107,3 +107,59 @@ def dual_basis(cocycles: np.ndarray, H: np.ndarray) -> np.ndarray | None:
     if round(abs(np.linalg.det(X.astype(float)))) % 2 == 0:
         return None
     return ((X @ cocycles.astype(np.int64)) % 2).astype(np.uint8)
+
+
+def integer_loop_holonomies(mesh: TetMesh, cocycles: np.ndarray, loops: list[np.ndarray]
+                            ) -> np.ndarray:
+    """(r, L) int64 signed periods ⟨c_i, loop_j⟩ of integer cocycles around closed polylines."""
+    from .topology import holonomy_along_polyline
+
+    r = np.atleast_2d(cocycles).shape[0]
+    if r == 0 or not loops:
+        return np.zeros((r, len(loops)), dtype=np.int64)
+    cols = [holonomy_along_polyline(mesh, cocycles, np.asarray(p), integer=True) for p in loops]
+    return np.stack(cols, axis=1).astype(np.int64)
+
+
+def integer_inverse(a: np.ndarray) -> np.ndarray | None:
+    """Exact inverse over Z of a small square integer matrix (Gauss-Jordan in rationals);
+    None unless det = ±1 (unimodular)."""
+    from fractions import Fraction
+
+    a = np.asarray(a, dtype=np.int64)
+    n = a.shape[0]
+    if a.ndim != 2 or a.shape != (n, n):
+        return None
+    m = [[Fraction(int(x)) for x in row] + [Fraction(int(i == j)) for j in range(n)]
+         for i, row in enumerate(a)]
+    for col in range(n):  # tiny: one row per generator
+        piv = next((r for r in range(col, n) if m[r][col] != 0), None)
+        if piv is None:
+            return None
+        m[col], m[piv] = m[piv], m[col]
+        p = m[col][col]
+        m[col] = [x / p for x in m[col]]
+        for r in range(n):
+            if r != col and m[r][col] != 0:
+                f = m[r][col]
+                m[r] = [x - f * y for x, y in zip(m[r], m[col], strict=True)]
+    inv = [row[n:] for row in m]
+    if any(x.denominator != 1 for row in inv for x in row):
+        return None
+    return np.array([[int(x) for x in row] for row in inv], dtype=np.int64).reshape(n, n)
+
+
+def integer_dual_basis(cocycles: np.ndarray, H: np.ndarray) -> np.ndarray | None:
+    """Integer cocycles c'_j = Σ_i X_ji c_i with period ⟨c'_j, loop_l⟩ = δ_jl around the named
+    loops, from the integer holonomy matrix H[i, l] = ⟨c_i, loop_l⟩ (X = H⁻¹ over Z). The
+    integer analogue of :func:`dual_basis`: for meridians of a link complement H is unimodular
+    (the meridians are a basis of H_1 = Zⁿ). None when H is not square or not invertible over Z.
+    """
+    c = np.atleast_2d(np.asarray(cocycles, dtype=np.int64))
+    H = np.asarray(H, dtype=np.int64)
+    if H.shape != (c.shape[0], c.shape[0]):
+        return None
+    X = integer_inverse(H)
+    if X is None:
+        return None
+    return X @ c

@@ -78,7 +78,8 @@ def make_spec(context, action: str, workdir: str) -> tuple[dict, str]:
     name = source_name(settings, context)
     spec: dict = {"action": action, "order": int(settings.order), "k": int(settings.k),
                   "eigen": int(settings.eigen), "domain": settings.domain.lower(),
-                  "holonomy": holonomy_of(settings, name)}
+                  "holonomy": holonomy_of(settings, name),
+                  "cut": bool(settings.show_cut) and action == "compute"}
     if settings.eigen >= settings.k:
         raise SourceError(f"The eigen index {settings.eigen} must be below the number of "
                           f"eigenpairs {settings.k}.")
@@ -105,17 +106,21 @@ def apply_result(context, name: str, spec: dict, summary: dict,
     h1 = topo.get("h1", {})
     names = summary.get("generators", [])
     keep = {g.label: g.flip for g in settings.generators} if (
-        settings.analyzed_source == name) else {}
+        settings.analyzed and settings.analyzed_source == name) else {}
+    # the class the core used (compute) or proposes (analyze: the preset's [bundle] flip)
+    initial = [bool(h) for h in summary.get("holonomy") or []]
+    if len(initial) != len(names):
+        initial = [True] * len(names)
     settings.analyzed = True
     settings.analyzed_source = name
     settings.h1_rank = int(h1.get("rank", 0))
     settings.h1_torsion = ", ".join(f"Z{t}" for t in h1.get("torsion", []))
     settings.mesh_tets = int(summary.get("mesh", {}).get("tets", 0))
     settings.generators.clear()
-    for label in names:
+    for label, flip in zip(names, initial, strict=True):
         g = settings.generators.add()
         g.label = label
-        g.flip = keep.get(label, True)
+        g.flip = keep.get(label, flip) if spec["action"] == "analyze" else flip
     if spec["action"] == "analyze":
         settings.computed = False
         n = len(names)
@@ -134,14 +139,22 @@ def apply_result(context, name: str, spec: dict, summary: dict,
     settings.components = int(surf.get("components", 0))
     settings.orientable = bool(surf.get("orientable", False))
     settings.genus = int(surf.get("genus", surf.get("crosscaps", 0)) or 0)
-    made = build_output(context.scene, name, summary, arrays, spec.get("holonomy"),
+    made = build_output(context.scene, name, summary, arrays, summary.get("holonomy"),
                         show_tube=settings.show_tube, show_box=settings.show_box)
+    if "cut" in made:
+        cut = summary.get("cut") or {}
+        notes = [f"Harmonic cut: chi = {cut.get('euler_characteristic', '?')}, "
+                 f"{cut.get('boundary_loops', '?')} boundary loop(s)."]
+    else:
+        notes = []
+    notes += [str(n) for n in summary.get("notes") or []]  # e.g. why the cut was skipped
     if "surface" not in made:
         msg = "The eigenfunction has no zero surface for this class (nothing was added)."
     else:
         msg = (f"Surface: chi = {settings.euler_characteristic}, "
                f"{settings.boundary_loops} boundary loop(s), "
                f"{'orientable' if settings.orientable else 'non-orientable'}.")
+    msg = " ".join([msg, *notes])
     settings.status = msg
     return msg
 

@@ -1,4 +1,5 @@
-"""Output objects: one collection per source with the zero surface, the tube and a wire box.
+"""Output objects: one collection per source with the zero surface, optionally the harmonic cut
+of the same class, the tube and the container (wire box or wire sphere).
 
 The zero surface gets a two-sided material (Geometry "Backfacing" -> Mix Shader, front and back
 colours differ), so a non-orientable surface visibly shows its single side.
@@ -14,6 +15,7 @@ from .bridge import box_corners, mesh_from_arrays
 SOURCE_KEY = "flatbundle_source"
 FRONT = (0.85, 0.35, 0.10, 1.0)
 BACK = (0.10, 0.35, 0.85, 1.0)
+CUT = (0.15, 0.70, 0.30, 1.0)
 
 
 def _use_nodes(mat: bpy.types.Material) -> None:
@@ -51,6 +53,29 @@ def two_sided_material(name: str = "FlatBundle Two-Sided") -> bpy.types.Material
     nt.links.new(front.outputs["BSDF"], mix.inputs[1])
     nt.links.new(back.outputs["BSDF"], mix.inputs[2])
     nt.links.new(mix.outputs["Shader"], out.inputs["Surface"])
+    return mat
+
+
+def cut_material(name: str = "FlatBundle Cut") -> bpy.types.Material:
+    """A semi-transparent green material for the harmonic cut (compared with the zero
+    surface: it must not hide it). Alpha-blended in EEVEE, a glass-like mix in Cycles."""
+    mat = bpy.data.materials.get(name)
+    if mat is not None and mat.get("flatbundle_cut"):
+        return mat
+    mat = bpy.data.materials.new(name)
+    mat["flatbundle_cut"] = True
+    _use_nodes(mat)
+    mat.diffuse_color = (*CUT[:3], 0.45)
+    if hasattr(mat, "surface_render_method"):  # EEVEE Next (4.2+)
+        mat.surface_render_method = "BLENDED"
+    elif hasattr(mat, "blend_method"):
+        mat.blend_method = "BLEND"
+    mat.use_backface_culling = False
+    bsdf = mat.node_tree.nodes.get("Principled BSDF")
+    if bsdf is not None:
+        bsdf.inputs["Base Color"].default_value = CUT
+        bsdf.inputs["Roughness"].default_value = 0.4
+        bsdf.inputs["Alpha"].default_value = 0.45
     return mat
 
 
@@ -92,11 +117,15 @@ def remove_output(source: str) -> None:
 
 
 def class_label(generators: list[str], holonomy: list[int] | None) -> str:
-    """Short name of the bundle class: the flipped generators, or 'trivial'."""
+    """Short name of the bundle class: 'flip A,B' when the generators are named by loops
+    ("flip around A"), else 'flip 1,2' by generator number, or 'trivial'."""
     if not generators:
         return "trivial"
     hol = [1] * len(generators) if holonomy is None else list(holonomy)
-    flipped = [str(i + 1) for i, h in enumerate(hol) if h]
+    prefix = "flip around "
+    named = all(g.startswith(prefix) and "," not in g for g in generators)
+    flipped = [g[len(prefix):] if named else str(i + 1)
+               for i, (g, h) in enumerate(zip(generators, hol, strict=False)) if h]
     return "trivial" if not flipped else "flip " + ",".join(flipped)
 
 
@@ -125,9 +154,66 @@ def build_output(scene: bpy.types.Scene, source: str, summary: dict,
         obj = bpy.data.objects.new(name, me)
         coll.objects.link(obj)
         made["tube"] = obj
-    if show_box and "box" in arrays:
+    if "cut_vertices" in arrays and len(arrays["cut_triangles"]):
+        name = f"{source} cut ({label})"
+        me = mesh_from_arrays(name, arrays["cut_vertices"], arrays["cut_triangles"])
+        me.materials.append(cut_material())
+        obj = bpy.data.objects.new(name, me)
+        obj["flatbundle_topology"] = str(summary.get("cut", {}))
+        coll.objects.link(obj)
+        made["cut"] = obj
+    if show_box and "ball" in arrays:
+        made["ball"] = wire_sphere(f"{source} ball", arrays["ball"], coll)
+    elif show_box and "box" in arrays:
         made["box"] = wire_box(f"{source} box", arrays["box"], coll)
     return made
+
+
+def sphere_quads(segments: int = 24, rings: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """Unit UV sphere: (2 + segments (rings - 1), 3) vertices (poles first) and faces as
+    (f, 4) quads (triangles at the poles repeat their last vertex; see :func:`wire_sphere`)."""
+    theta = np.pi * np.arange(1, rings) / rings  # polar angle of the inner rings
+    phi = 2 * np.pi * np.arange(segments) / segments
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    ring = np.stack([st * np.cos(phi), st * np.sin(phi),
+                     np.broadcast_to(ct, (rings - 1, segments))], axis=-1).reshape(-1, 3)
+    verts = np.vstack([[0, 0, 1], [0, 0, -1], ring])
+    j = np.arange(segments)
+    jn = (j + 1) % segments
+    r = np.arange(rings - 2)[:, None]
+    a = 2 + r * segments + j
+    b = 2 + r * segments + jn
+    quads = np.stack([a, a + segments, b + segments, b], axis=-1).reshape(-1, 4)
+    last = 2 + (rings - 2) * segments
+    top = np.stack([np.zeros(segments, int), 2 + j, 2 + jn], axis=1)
+    bottom = np.stack([np.ones(segments, int), last + jn, last + j], axis=1)
+    return verts, (quads, np.vstack([top, bottom]))
+
+
+def wire_sphere(name: str, center_radius: np.ndarray, coll: bpy.types.Collection
+                ) -> bpy.types.Object:
+    """The container ball (center, radius) as a renderable lat-long wireframe."""
+    c = np.asarray(center_radius, dtype=np.float64)
+    verts, (quads, tris) = sphere_quads()
+    v = (c[:3] + c[3] * verts).astype(np.float32)
+    me = bpy.data.meshes.new(name)
+    me.vertices.add(len(v))
+    me.vertices.foreach_set("co", v.ravel())
+    loops = np.concatenate([quads.ravel(), tris.ravel()]).astype(np.int32)
+    sizes = np.concatenate([np.full(len(quads), 4), np.full(len(tris), 3)]).astype(np.int32)
+    me.loops.add(len(loops))
+    me.loops.foreach_set("vertex_index", loops)
+    me.polygons.add(len(sizes))
+    me.polygons.foreach_set("loop_start", (np.cumsum(sizes) - sizes).astype(np.int32))
+    me.update(calc_edges=True)
+    me.validate(clean_customdata=False)
+    me.materials.append(tube_material())
+    obj = bpy.data.objects.new(name, me)
+    mod = obj.modifiers.new("Wire", "WIREFRAME")
+    mod.thickness = 0.004 * 2 * float(c[3])
+    mod.use_even_offset = True
+    coll.objects.link(obj)
+    return obj
 
 
 BOX_QUADS = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3],

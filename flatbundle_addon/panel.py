@@ -35,6 +35,7 @@ def draw_settings(layout, settings, context) -> None:
     row = col.row(align=True)
     row.prop(settings, "show_tube", toggle=True)
     row.prop(settings, "show_box", toggle=True)
+    row.prop(settings, "show_cut", toggle=True)
 
     problem = source_problem(settings, context)
     row = layout.row(align=True)

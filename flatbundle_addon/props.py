@@ -107,7 +107,13 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
         description="Add the knot/link tube (or the obstacle surface) to the output collection")
     show_box: BoolProperty(
         name="Wire Box", default=True,
-        description="Add the domain's box as a wireframe to the output collection")
+        description="Add the domain's container (box or ball) as a wireframe to the output "
+                    "collection")
+    show_cut: BoolProperty(
+        name="Harmonic Cut", default=False,
+        description="Also compute the harmonic one-form cut of the chosen class (a level set "
+                    "of the harmonic circle-valued potential of its integer lift, paper 10.3) "
+                    "and add it for comparison; skipped when the class has no integer lift")
 
     # results of the last Analyze (for the source named in analyzed_source)
     analyzed: BoolProperty(

@@ -56,6 +56,10 @@ def parse_args() -> argparse.Namespace:
     ap.add_argument("--out", default=str(REPO / "demo_out"), help="output folder")
     ap.add_argument("--samples", type=int, default=16, help="Cycles samples (default 16)")
     ap.add_argument("--size", type=int, default=480, help="image width in pixels (default 480)")
+    ap.add_argument("--azimuth", type=float, default=300.0,
+                    help="camera azimuth in degrees from -y (default 300)")
+    ap.add_argument("--elevation", type=float, default=30.0,
+                    help="camera elevation in degrees above the xy plane (default 30)")
     return ap.parse_args(argv)
 
 
@@ -66,36 +70,112 @@ def look_at(obj: bpy.types.Object, target) -> None:
     obj.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
 
 
-def stage_and_render(box, out_png: Path, samples: int, width: int) -> None:
-    """Camera and lights framing the box; a small Cycles CPU render."""
+def view_direction(azimuth: float, elevation: float):
+    """Unit vector from the scene centre towards the camera (degrees; azimuth from -y)."""
+    import numpy as np
+
+    a, e = np.radians(azimuth), np.radians(elevation)
+    return np.array([np.sin(a) * np.cos(e), -np.cos(a) * np.cos(e), np.sin(e)])
+
+
+def fit_distance(points, center, direction, lens: float, sensor: float, aspect: float,
+                 fill: float = 0.92) -> float:
+    """Smallest camera distance along ``direction`` at which every point is in the frame
+    (pinhole model: |x| <= fill * depth * sensor / (2 lens), |y| <= the same * aspect)."""
+    import numpy as np
+
+    d = direction / np.linalg.norm(direction)
+    right = np.cross(d, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, d)
+    q = np.asarray(points, float) - center
+    kx = fill * sensor / (2 * lens)
+    ky = kx * aspect
+    along = q @ d
+    return float(np.max(along + np.maximum(np.abs(q @ right) / kx, np.abs(q @ up) / ky)))
+
+
+def material_colour(mat: bpy.types.Material, rgba, alpha: float = 1.0,
+                    roughness: float | None = None) -> None:
+    bsdf = mat.node_tree.nodes.get("Principled BSDF")
+    if bsdf is not None:
+        bsdf.inputs["Base Color"].default_value = rgba
+        bsdf.inputs["Alpha"].default_value = alpha
+        if roughness is not None:
+            bsdf.inputs["Roughness"].default_value = roughness
+    mat.diffuse_color = rgba
+
+
+def stage_and_render(coll: bpy.types.Collection, out_png: Path, samples: int, width: int,
+                     azimuth: float = 300.0, elevation: float = 30.0) -> None:
+    """Camera framing the knot and its surface (the wire box may be cropped), from a side where
+    the Seifert surface shows both of its sides (orange front, blue back); key, rim and under
+    lights and a light-grey world; the tube is dark and semi-transparent so the surface is not
+    hidden behind it (copies of the add-on's materials: the add-on's own stay as they are)."""
     import numpy as np
 
     scene = bpy.context.scene
-    lo, hi = (np.asarray(b, float) for b in box)
-    center, diag = 0.5 * (lo + hi), float(np.linalg.norm(hi - lo))
+    objs = {o.name.rsplit(" ", 1)[-1]: o for o in coll.objects}
+    container = objs.get("box") or objs.get("ball")
+    corners = np.array([v.co[:] for v in container.data.vertices])
+    center = 0.5 * (corners.min(0) + corners.max(0))
+    diag = float(np.linalg.norm(corners.max(0) - corners.min(0)))
+    aspect = 3 / 4
     cam_data = bpy.data.cameras.new("Camera")
-    cam_data.lens = 40
+    cam_data.lens, cam_data.sensor_width, cam_data.sensor_fit = 50, 36.0, "HORIZONTAL"
+    cam_data.clip_end = 20 * diag
     cam = bpy.data.objects.new("Camera", cam_data)
     scene.collection.objects.link(cam)
-    cam.location = center + diag * np.array([0.55, -0.95, 0.6])
+    d = view_direction(azimuth, elevation)
+    # frame the knot and its surface (the box's far edges and corners may leave the frame)
+    shown = [np.array([v.co[:] for v in o.data.vertices]) for k, o in objs.items()
+             if k in ("tube", ")") or "surface" in o.name]
+    pts = np.vstack(shown) if shown else corners
+    dist = fit_distance(pts, center, d, cam_data.lens, 36.0, aspect, fill=0.62)
+    cam.location = center + d * max(dist, fit_distance(corners, center, d, cam_data.lens,
+                                                       36.0, aspect, fill=1.7))
     look_at(cam, center)
     scene.camera = cam
-    for name, off, energy in (("Key", (1.0, -0.6, 1.2), 4.0), ("Fill", (-1.0, -0.4, 0.3), 1.5)):
+    for name, az, el, energy, angle in (("Key", azimuth - 40, elevation + 20, 3.5, 8.0),
+                                        ("Rim", azimuth + 150, 15.0, 2.0, 15.0),
+                                        ("Under", azimuth + 60, -60.0, 1.0, 30.0)):
         light_data = bpy.data.lights.new(name, "SUN")
         light_data.energy = energy
+        light_data.angle = np.radians(angle)
         light = bpy.data.objects.new(name, light_data)
         scene.collection.objects.link(light)
-        light.location = center + diag * np.asarray(off)
+        light.location = center + diag * view_direction(az, el)
         look_at(light, center)
     world = scene.world or bpy.data.worlds.new("World")
     scene.world = world
-    world.color = (0.8, 0.8, 0.82)
+    world.color = (0.9, 0.9, 0.92)
+    bg = world.node_tree.nodes.get("Background") if world.node_tree else None
+    if bg is not None:
+        bg.inputs["Color"].default_value = (0.92, 0.92, 0.94, 1.0)
+        bg.inputs["Strength"].default_value = 0.8
+    tube = objs.get("tube")
+    if tube is not None and tube.active_material is not None:
+        mat = tube.active_material.copy()  # the add-on's shared material stays as it is
+        mat.name = "Demo Tube"
+        material_colour(mat, (0.08, 0.08, 0.09, 1.0), alpha=0.55, roughness=0.25)
+        tube.data.materials[0] = mat
+    if container is not None and container.active_material is not None:
+        mat = container.active_material.copy()
+        mat.name = "Demo Box"
+        material_colour(mat, (0.25, 0.25, 0.28, 1.0))
+        container.data.materials[0] = mat
+        for mod in container.modifiers:
+            if mod.type == "WIREFRAME":
+                mod.thickness = 0.006 * diag
     scene.render.engine = "CYCLES"
     scene.cycles.device = "CPU"
     scene.cycles.samples = samples
-    scene.cycles.use_denoising = False
+    scene.cycles.max_bounces = 6
+    scene.cycles.transparent_max_bounces = 8
+    scene.cycles.use_denoising = bool(getattr(bpy.app.build_options, "openimagedenoise", False))
+    scene.view_settings.view_transform = "Standard"
     scene.render.resolution_x = width
-    scene.render.resolution_y = int(width * 3 / 4)
+    scene.render.resolution_y = int(width * aspect)
     scene.render.resolution_percentage = 100
     scene.render.image_settings.file_format = "PNG"
     scene.render.filepath = str(out_png)
@@ -116,13 +196,9 @@ def main() -> int:
     bpy.ops.flatbundle.compute()
     seconds = time.perf_counter() - t0
     coll = next(c for c in bpy.data.collections if c.get("flatbundle_source") == args.preset)
-    box_obj = next(o for o in coll.objects if o.name.endswith(" box"))
-    import numpy as np
-
-    corners = np.array([v.co[:] for v in box_obj.data.vertices])
     t1 = time.perf_counter()
-    stage_and_render((corners.min(0), corners.max(0)), out / f"{args.preset}.png",
-                     args.samples, args.size)
+    stage_and_render(coll, out / f"{args.preset}.png", args.samples, args.size,
+                     args.azimuth, args.elevation)
     bpy.ops.wm.save_as_mainfile(filepath=str(out / f"{args.preset}.blend"))
     report = {"preset": args.preset, "resolution": args.resolution, "tets": s.mesh_tets,
               "eigenvalue": s.eigenvalues[s.eigen].value if len(s.eigenvalues) else math.nan,

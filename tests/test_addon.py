@@ -302,10 +302,11 @@ def check_surface_output(bpy, source: str) -> object:
 def test_compute_on_mesh_file_builds_output_and_undo_removes_it(blender, ring_file):
     bpy = blender
     s = bpy.context.scene.flatbundle
-    s.source, s.mesh_path, s.k = "FILE", ring_file, 4
+    s.source, s.mesh_path, s.k, s.show_cut = "FILE", ring_file, 4, True
     with bpy.context.temp_override(**view3d_override(bpy)):
         assert bpy.ops.flatbundle.analyze() == {"FINISHED"}
         assert s.h1_rank == 1 and len(s.generators) == 1
+        assert s.generators[0].label == "generator 1" and s.generators[0].flip  # no named loop
         before = scene_state(bpy)
         bpy.ops.ed.undo_push(message="before compute")
         assert bpy.ops.flatbundle.compute() == {"FINISHED"}
@@ -314,6 +315,8 @@ def test_compute_on_mesh_file_builds_output_and_undo_removes_it(blender, ring_fi
         assert len(s.eigenvalues) == 4 and s.eigenvalues[0].value > 0.5
         assert s.components == 1 and s.euler_characteristic in (0, 1) and s.orientable
         assert "box" in {o.name.split()[-1] for o in surf.users_collection[0].objects}
+        cuts = [o for o in surf.users_collection[0].objects if " cut " in o.name]
+        assert len(cuts) == 1 and len(cuts[0].data.polygons)  # lifted without named loops
 
         # re-running replaces this source's previous output
         assert bpy.ops.flatbundle.compute() == {"FINISHED"}
@@ -366,6 +369,63 @@ def test_compute_on_preset(blender):
     assert bpy.ops.flatbundle.compute() == {"FINISHED"}
     check_surface_output(bpy, "unknot")
     assert s.boundary_loops >= 1
+
+
+@needs_presets
+@needs_topology
+def test_link_preset_generators_named_flip_preset_cut_and_ball(blender):
+    """Hopf link in a ball (coarse, mesh cached): generators "flip around A/B", the preset's
+    flip = ["A"] as the initial toggles, the harmonic cut as its own object, a wire sphere."""
+    from flatbundle.flatbundle_addon.output import find_output
+
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.preset, s.k = "PRESET", "hopf-link", 3
+    s.use_preset_resolution, s.resolution, s.show_cut = False, "coarse", True
+    assert bpy.ops.flatbundle.analyze() == {"FINISHED"}
+    assert [g.label for g in s.generators] == ["flip around A", "flip around B"]
+    assert [g.flip for g in s.generators] == [True, False]  # presets/hopf-link.toml
+    log = draw_panel(bpy)
+    assert sum(e == ("prop", "flip") for e in log) == 2 and ("prop", "show_cut") in log
+
+    assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+    surf = check_surface_output(bpy, "hopf-link")
+    assert "(flip A)" in surf.name
+    assert (s.euler_characteristic, s.boundary_loops, s.orientable) == (0, 2, True)  # annulus
+    objs = {o.name: o for o in find_output("hopf-link").objects}
+    cut = objs["hopf-link cut (flip A)"]
+    assert len(cut.data.polygons) and cut.active_material.name.startswith("FlatBundle Cut")
+    assert cut.active_material is not surf.active_material
+    assert "boundary_on_dM': True" in cut["flatbundle_topology"]
+    ball = objs["hopf-link ball"]
+    assert "hopf-link box" not in objs and ball.modifiers[0].type == "WIREFRAME"
+    co = mesh_coords(ball).reshape(-1, 3)
+    r = np.linalg.norm(co - co.mean(0), axis=1)
+    assert np.ptp(r) < 1e-4 * r.max()  # a sphere: every vertex at the ball's radius
+
+    s.generators[0].flip, s.generators[1].flip = False, True  # the user's toggles win
+    assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+    assert [g.flip for g in s.generators] == [False, True]
+    assert {"hopf-link surface (flip B)", "hopf-link cut (flip B)"} <= {
+        o.name for o in find_output("hopf-link").objects}
+
+
+@needs_topology
+def test_cut_of_a_class_without_integer_lift_is_skipped_with_a_note(blender, tmp_path):
+    """Half-turn space, H_1 = Z + Z2 + Z2: flipping every generator has no integer lift."""
+    from flatbundle.core.gluing import platycosm
+    from flatbundle.core.mesh import save_mesh
+    from flatbundle.flatbundle_addon.output import find_output
+
+    bpy = blender
+    path = save_mesh(platycosm("halfturn", 3), tmp_path / "halfturn.npz")
+    s = bpy.context.scene.flatbundle
+    s.source, s.mesh_path, s.k, s.show_cut = "FILE", str(path), 3, True
+    assert bpy.ops.flatbundle.compute() == {"FINISHED"}
+    assert len(s.generators) == 3 and all(g.flip for g in s.generators)
+    assert "does not lift to an integer class" in s.status
+    objs = [o.name for o in find_output("halfturn").objects]
+    assert any("surface" in n for n in objs) and not any(" cut " in n for n in objs)
 
 
 # ---------------------------------------------------------------- the child-process runner

@@ -110,3 +110,38 @@ def test_unknot_inner_and_outer_membranes(name, chi, loops):
         assert radial.max() < R  # inside the hole of the torus
     else:
         assert radial.min() > R and radial.max() > R + r + 0.5 * p.domain["margin_abs"]
+
+
+def test_integer_inverse_exact_on_unimodular_and_refuses_others():
+    from flatbundle.core.naming import integer_inverse
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):  # products of elementary matrices: unimodular, entries grow
+        a = np.eye(3, dtype=np.int64)
+        for _ in range(6):
+            i, j = rng.choice(3, 2, replace=False)
+            e = np.eye(3, dtype=np.int64)
+            e[i, j] = rng.integers(-3, 4)
+            a = a @ e
+        x = integer_inverse(a)
+        assert x is not None and np.array_equal(x @ a, np.eye(3, dtype=np.int64))
+    assert integer_inverse(np.array([[2, 0], [0, 1]])) is None  # det 2: not over Z
+    assert integer_inverse(np.array([[1, 2], [2, 4]])) is None  # singular
+
+
+def test_integer_dual_basis_of_hopf_meridians(hopf):
+    """c'_j has period δ_jl around meridian l, and reduces mod 2 to the Z2 dual basis."""
+    from flatbundle.core.naming import dual_basis, integer_dual_basis, integer_loop_holonomies
+    from flatbundle.core.topology import loop_holonomy
+
+    mesh, loops, _ = hopf
+    topo = Pipeline(mesh).topology
+    H = integer_loop_holonomies(mesh, topo.integer_cocycles, loops)
+    assert abs(round(np.linalg.det(H.astype(float)))) == 1  # meridians: a Z-basis of H_1
+    c = integer_dual_basis(topo.integer_cocycles, H)
+    assert c is not None and c.dtype == np.int64
+    assert np.array_equal(integer_loop_holonomies(mesh, c, loops), np.eye(2, dtype=np.int64))
+    z2 = dual_basis(topo.z2_cocycles, loop_holonomies(mesh, topo.z2_cocycles, loops))
+    for lp in topo.z2_loops:  # same Z2 classes: equal holonomy around a basis of H_1(M; Z2)
+        assert np.array_equal(loop_holonomy(mesh, c % 2, lp), loop_holonomy(mesh, z2, lp))
+    assert integer_dual_basis(topo.integer_cocycles, H[:, :1]) is None  # one loop: no basis
