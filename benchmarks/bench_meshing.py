@@ -6,6 +6,8 @@ Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_meshing.py [--threads
 resolutions (coarse, preview, default, fine) instead of the settings grid.
 ``--presets [--resolutions coarse,preview]`` prints the per-preset table (every preset at each
 resolution: seconds, tets, minimum dihedral angle, radius ratio, remeshing retries).
+``--compare [names] [--resolutions coarse,preview,default]`` meshes each preset with gmsh and
+with fTetWild at each resolution and prints seconds, tets, minimum dihedral angle and λ1.
 """
 
 from __future__ import annotations
@@ -27,14 +29,17 @@ GRID = [  # (edge_length_fac, num_opt_iter, stop_energy)
 QUICK = [(0.05, 2, 10.0), (0.05, 5, 20.0), (0.035, 5, 20.0)]
 
 
-def first_eigenvalue(mesh) -> float | None:
+def first_eigenvalue(mesh, domain=None) -> float | None:
     """λ1 of the Z2 bundle flipping around every generator (P1), or None if the pipeline is
     not available."""
     try:
         from flatbundle.core.pipeline import Pipeline
     except ImportError:
         return None
-    return float(Pipeline(mesh).spectrum([1], 1, 4).eigenvalues[0])
+    pipe = Pipeline(mesh)
+    if domain is not None and domain.loops:  # classes named by meridians: comparable
+        pipe.name_generators(domain.loops, domain.component_names)
+    return float(pipe.spectrum([1] * pipe.topology.n_z2, 1, 4).eigenvalues[0])
 
 
 def preset_table(resolutions: list[str], threads: int, names: list[str] | None) -> None:
@@ -62,6 +67,31 @@ def preset_table(resolutions: list[str], threads: int, names: list[str] | None) 
                   f"{len(d.info.get('retries', []))}", flush=True)
 
 
+def compare_table(resolutions: list[str], threads: int, names: list[str] | None,
+                  eigen: bool = True) -> None:
+    """gmsh vs fTetWild per preset and resolution (uncached): seconds, tets, min dihedral, λ1."""
+    names = names or ["trefoil", "trefoil-elongated", "hopf-link", "solid-torus"]
+    print(f"{'preset':20s} {'res':8s} {'mesher':8s} {'sec':>6s} {'tets':>7s} {'mindih':>7s} "
+          f"{'rr_min':>7s} {'volerr':>8s} {'lambda1':>9s}", flush=True)
+    for name in names:
+        p = ps.load_preset(name)
+        for res in resolutions:
+            for mesher in ("gmsh", "tetwild"):
+                try:
+                    d = ps.build_preset_domain(p, resolution=res, use_cache=False,
+                                               num_threads=threads, mesher=mesher)
+                except Exception as exc:  # report and continue
+                    print(f"{name:20s} {res:8s} {mesher:8s} failed: {exc}", flush=True)
+                    continue
+                q = dm.mesh_quality(d.mesh)
+                lam = first_eigenvalue(d.mesh, d) if eigen else None
+                lam_s = f"{lam:9.5f}" if lam is not None else f"{'-':>9s}"
+                print(f"{name:20s} {res:8s} {mesher:8s} {d.info['seconds']:6.2f} "
+                      f"{d.mesh.n_tets:7d} {q['min_dihedral_deg']:7.2f} "
+                      f"{q['radius_ratio_min']:7.4f} {d.summary()['volume_rel_error']:8.1e} "
+                      f"{lam_s}", flush=True)
+
+
 def surface_of(preset: ps.Preset) -> tuple[np.ndarray, np.ndarray]:
     d = preset.domain
     cs = ps.preset_curves(d)
@@ -79,7 +109,13 @@ def main() -> None:
     ap.add_argument("--presets", nargs="*", default=None,
                     help="per-preset table (all presets, or the ones named)")
     ap.add_argument("--resolutions", default="coarse,preview")
+    ap.add_argument("--compare", nargs="*", default=None,
+                    help="gmsh vs fTetWild table (trefoil, trefoil-elongated, hopf-link, "
+                         "solid-torus, or the ones named)")
     a = ap.parse_args()
+    if a.compare is not None:
+        compare_table(a.resolutions.split(","), a.threads, a.compare, not a.no_eigen)
+        return
     if a.presets is not None:
         preset_table(a.resolutions.split(","), a.threads, a.presets)
         return
@@ -96,7 +132,8 @@ def main() -> None:
         if lvl is not None:
             label = lvl
             t0 = time.perf_counter()
-            d = ps.build_preset_domain(p, resolution=lvl, use_cache=False, num_threads=a.threads)
+            d = ps.build_preset_domain(p, resolution=lvl, use_cache=False, num_threads=a.threads,
+                                       mesher="tetwild")
         else:
             fac, it, se = g
             label = f"fac={fac} iter={it} E={se:g}"
@@ -107,7 +144,7 @@ def main() -> None:
                 d = dm.link_complement(ps.preset_curves(p.domain), p.domain["tube_radius"],
                                        p.domain.get("segments", 12),
                                        container=p.domain.get("container", "box"),
-                                       resolution=params, use_cache=False,
+                                       resolution=params, use_cache=False, mesher="tetwild",
                                        **{k: p.domain[k] for k in ("margin", "margin_abs")
                                           if k in p.domain})
             except Exception as exc:  # report and continue the grid

@@ -1,6 +1,15 @@
 """Domains (stage 0): solids, complements in a box or a ball, knot and link complements.
 
-Every domain is meshed by fTetWild (:mod:`.tetwild`) from one triangle surface. fTetWild keeps
+Meshers (``mesher=``): ``gmsh`` (:mod:`.gmsh_mesher`, a boundary-conforming Delaunay mesher) for
+the *generated* clean surfaces — knot / link tubes in a box or a ball and solid tubes, the
+default there when gmsh loads (``auto``) — and fTetWild (``tetwild``) for arbitrary user surfaces
+(the default of :func:`solid_domain`, :func:`complement_in_box`, :func:`complement_in_ball`), and
+as the fallback where gmsh is missing (e.g. inside Blender). gmsh keeps the given triangles, so
+the box is triangulated at the target size (:func:`.gmsh_mesher.box_surface_grid`), the ball and
+user surfaces are midpoint-subdivided (same polyhedron, same volume), and tubes are rebuilt with
+rings about ``GMSH_RING_RATIO`` × their circumferential spacing apart.
+
+fTetWild meshes one triangle surface. fTetWild keeps
 the tets whose winding number w.r.t. the input exceeds 1/2, so the complement of closed
 surfaces ``S_i`` inside a container ``C`` (box or ball) is meshed from ``C`` (outward) together
 with every ``S_i`` reversed (inward): inside ``S_i`` the winding number is 1 − 1 = 0.
@@ -10,7 +19,7 @@ The result is validated (:func:`validate_domain_mesh`): a connected 3-manifold w
 obstacle component, or the solid's surface components), and the volume within 1 % of
 ``vol(C) − Σ vol(S_i)`` (or ``vol(S)`` for a solid), using the input surfaces' enclosed volumes.
 
-Meshes are cached by a SHA-256 of the input surface and the meshing parameters in
+Meshes are cached by a SHA-256 of the input surface, the mesher and the meshing parameters in
 ``$FLATBUNDLE_CACHE`` (default ``~/.cache/flatbundle``) / ``meshes``.
 """
 
@@ -31,6 +40,15 @@ from . import knots as kn
 from .mesh import MeshError, TetMesh
 
 CACHE_VERSION = "domains-1"
+MESHERS = ("auto", "gmsh", "tetwild")
+#: gmsh target edge length = GMSH_SIZE_RATIO × edge_length_fac × bounding-box diagonal (or ×
+#: edge_length_abs): chosen so tet counts are comparable to fTetWild's at each level
+#: (benchmarks/bench_meshing.py --compare)
+GMSH_SIZE_RATIO = 1.0
+#: gmsh tubes: ring spacing along the curve = this × the circumferential edge 2πr/segments
+GMSH_RING_RATIO = 1.5
+#: gmsh 3D algorithm and optimizer (HXT aborts the process on some trefoil inputs: not used)
+GMSH_OPTIONS = {"algorithm": "delaunay", "optimize": "netgen"}
 
 #: named mesh resolutions: fTetWild parameters (chosen by benchmarks/bench_meshing.py)
 RESOLUTIONS: dict[str, dict] = {
@@ -353,6 +371,98 @@ def _tetrahedralize_cached(V, F, params: dict, use_cache: bool, info: dict):
     return pts, tets
 
 
+def resolve_mesher(mesher: str | None, generated: bool) -> str:
+    """``auto`` (or None): gmsh for generated surfaces when it loads, else fTetWild."""
+    mesher = mesher or "auto"
+    if mesher not in MESHERS:
+        raise MeshError(f"unknown mesher {mesher!r}; use one of {', '.join(MESHERS)}")
+    if mesher == "auto":
+        from .gmsh_mesher import gmsh_available
+
+        return "gmsh" if generated and gmsh_available() else "tetwild"
+    if mesher == "gmsh":
+        from .gmsh_mesher import load_gmsh
+
+        load_gmsh()  # raises GmshUnavailable with the reason
+    return mesher
+
+
+def gmsh_size(params: dict, points: np.ndarray) -> float:
+    """gmsh target edge length for fTetWild-style ``params``: ``GMSH_SIZE_RATIO`` ×
+    ``edge_length_abs``, or × ``edge_length_fac`` × the bounding-box diagonal of ``points``."""
+    if params.get("edge_length_abs"):
+        return GMSH_SIZE_RATIO * float(params["edge_length_abs"])
+    diag = float(np.linalg.norm(np.ptp(np.asarray(points, float), axis=0)))
+    return GMSH_SIZE_RATIO * float(params.get("edge_length_fac", 0.05)) * diag
+
+
+def _gmsh_cached(outer, holes, size: float, params: dict, use_cache: bool, info: dict):
+    from .gmsh_mesher import GMSH_VERSION, mesh_region
+
+    opts = {**GMSH_OPTIONS, "size": round(float(size), 12), "mesher": "gmsh",
+            "gmsh": GMSH_VERSION}
+    V = np.concatenate([np.asarray(a, float) for a, _ in [outer, *holes]])
+    F = np.concatenate([np.asarray(b, np.int64) for _, b in [outer, *holes]])
+    sizes = np.array([len(a) for a, _ in [outer, *holes]], dtype=np.float64)
+    key = _cache_key(np.concatenate([V, sizes[:, None].repeat(3, 1)]), F, opts)
+    path = cache_dir() / "meshes" / f"{key}.npz"
+    info.update(cache_file=str(path), mesher="gmsh", gmsh_size=float(size), **{
+        f"gmsh_{k}": v for k, v in GMSH_OPTIONS.items()})
+    if use_cache and path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                info.update(cached=True, seconds=0.0, mesher_seconds=float(z["seconds"]))
+                return z["points"], z["tets"]
+        except (OSError, KeyError, ValueError):
+            pass
+    st: dict = {}
+    pts, tets = mesh_region(outer, holes, size, algorithm=GMSH_OPTIONS["algorithm"],
+                            optimize=GMSH_OPTIONS["optimize"], threads=1, stats=st)
+    info.update(cached=False, seconds=st["seconds"], mesher_seconds=st["seconds"])
+    if use_cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+        np.savez_compressed(tmp, points=pts, tets=tets, seconds=st["seconds"])
+        os.replace(tmp, path)
+    return pts, tets
+
+
+def _finish_gmsh(make_shells, n_boundary, expected_volume, params, use_cache, name):
+    """Mesh with gmsh: ``make_shells(size) -> (outer, holes, expected or None)``; remeshed
+    up to ``MESH_RETRIES`` times with 0.8 × the size when validation fails."""
+    info: dict = {}
+    t0 = time.perf_counter()
+    outer, holes, exp = make_shells(None)
+    size = gmsh_size(params, np.concatenate([outer[0], *[h[0] for h in holes]]))
+    for attempt in range(MESH_RETRIES + 1):
+        outer, holes, exp = make_shells(size)
+        expected = expected_volume if exp is None else exp
+        try:
+            pts, tets = _gmsh_cached(outer, holes, size, params, use_cache, info)
+            mesh = validate_domain_mesh(pts, tets, n_boundary, expected, name=name)
+            break
+        except MeshError as exc:
+            if attempt == MESH_RETRIES:
+                raise MeshError(f"{exc} (after {attempt} remeshing attempts with smaller "
+                                "gmsh sizes)") from exc
+            size *= 0.8
+            info.setdefault("retries", []).append(str(exc).split(":")[0])
+    info["total_seconds"] = time.perf_counter() - t0
+    return mesh, info, expected
+
+
+def gmsh_tube(curve: np.ndarray, radius: float, segments: int,
+              size: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """A tube for gmsh: the curve resampled with rings ``GMSH_RING_RATIO`` × 2πr/segments
+    apart (but not farther than ``size``), ``segments`` points per ring."""
+    if size is None:
+        return kn.tube_surface(curve, radius, segments)
+    ring = min(GMSH_RING_RATIO * 2 * np.pi * radius / segments, max(size, 2 * np.pi * radius
+                                                                     / segments))
+    n = max(3 * segments // 2, int(np.ceil(kn.curve_length(curve) / ring)))
+    return kn.tube_surface(kn.resample_closed(curve, n), radius, segments)
+
+
 # ---------------------------------------------------------------------- validation
 def validate_domain_mesh(points: np.ndarray, tets: np.ndarray, n_boundary: int,
                          expected_volume: float, rtol: float = 0.01,
@@ -442,8 +552,9 @@ def _finish(V, F, n_boundary, expected_volume, params, use_cache, name):
 def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = None,
                  use_cache: bool = True, name: str = "solid",
                  loops: Sequence[np.ndarray] = (), component_names: Sequence[str] = (),
-                 **overrides) -> Domain:
-    """The solid bounded by a closed, outward oriented surface (V, F)."""
+                 mesher: str | None = "tetwild", **overrides) -> Domain:
+    """The solid bounded by a closed, outward oriented surface (V, F); ``mesher`` ``tetwild``
+    (default: any user surface), ``gmsh`` (a clean, connected surface) or ``auto``."""
     V = np.asarray(V, float)
     F = np.asarray(F, np.int64)
     vol = _check_input_surface(V, F, "the solid's surface")
@@ -453,7 +564,19 @@ def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = N
     check_self_intersection(V, F, "the solid's surface")
     nb, _ = surface_components(F, len(V))
     params = mesh_params(resolution, **overrides)
-    mesh, info = _finish(V, F, nb, vol, params, use_cache, name)
+    mesher = resolve_mesher(mesher, generated=False)
+    if mesher == "gmsh":
+        if nb != 1:
+            raise MeshError(f"gmsh meshes a solid bounded by one connected surface, not {nb}; "
+                            "use mesher='tetwild'")
+        from .gmsh_mesher import refine_surface
+
+        mesh, info, vol = _finish_gmsh(
+            lambda h: ((V, F) if h is None else refine_surface(V, F, h), [], None), nb, vol,
+            params, use_cache, name)
+    else:
+        mesh, info = _finish(V, F, nb, vol, params, use_cache, name)
+        info["mesher"] = "tetwild"
     return Domain(mesh=mesh, kind="solid", surfaces=[(V, F)], loops=list(loops),
                   component_names=list(component_names), expected_volume=vol,
                   params=params, info=info)
@@ -477,14 +600,39 @@ def _obstacles(surfaces) -> tuple[np.ndarray, np.ndarray, float, int]:
     return V, F, vol, nb
 
 
-def _complement(outer, surfaces, kind, resolution, use_cache, name, overrides, **extra):
+def _complement(outer, surfaces, kind, resolution, use_cache, name, overrides, mesher="tetwild",
+                holes_at=None, **extra):
+    """``outer`` (V, F); with gmsh, ``holes_at(size)`` (if given) rebuilds the obstacle
+    surfaces for a target size (generated tubes), else they are midpoint-refined."""
     Vi, Fi, vol_in, nb_in = _obstacles(surfaces)
     Vo, Fo = outer
-    V = np.concatenate([Vo, Vi])
-    F = np.concatenate([Fo, Fi[:, [0, 2, 1]] + len(Vo)])  # inner shells reversed
     expected = kn.enclosed_volume(Vo, Fo) - vol_in
     params = mesh_params(resolution, **overrides)
-    mesh, info = _finish(V, F, 1 + nb_in, expected, params, use_cache, name)
+    mesher = resolve_mesher(mesher, generated=holes_at is not None)
+    if mesher == "gmsh":
+        from .gmsh_mesher import box_surface_grid, refine_surface
+
+        box = extra.get("box")
+
+        def shells(h):
+            if h is None:
+                return outer, [(Vi, Fi)], None
+            out = box_surface_grid(*box, h) if box is not None else refine_surface(Vo, Fo, h)
+            if holes_at is not None:
+                holes = holes_at(h)
+            else:  # one surface loop per connected component
+                _, lab = surface_components(Fi, len(Vi))
+                holes = [refine_surface(Vi, Fi[lab == k], h) for k in range(nb_in)]
+            exp = kn.enclosed_volume(*out) - sum(abs(kn.enclosed_volume(*q)) for q in holes)
+            return out, holes, exp
+
+        mesh, info, expected = _finish_gmsh(shells, 1 + nb_in, expected, params, use_cache,
+                                            name)
+    else:
+        V = np.concatenate([Vo, Vi])
+        F = np.concatenate([Fo, Fi[:, [0, 2, 1]] + len(Vo)])  # inner shells reversed
+        mesh, info = _finish(V, F, 1 + nb_in, expected, params, use_cache, name)
+        info["mesher"] = "tetwild"
     return Domain(mesh=mesh, kind=kind, surfaces=[(np.asarray(a, float), np.asarray(b))
                                                   for a, b in surfaces],
                   expected_volume=expected, params=params, info=info, **extra)
@@ -550,8 +698,10 @@ def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                       resolution: str | dict | None = None, use_cache: bool = True,
                       name: str = "complement", **kw) -> Domain:
     """Complement of closed surfaces in a box: the given ``box`` = (lo, hi), or the surfaces'
-    bounding box grown by ``margin_abs`` or by ``margin`` × its largest side on every side."""
+    bounding box grown by ``margin_abs`` or by ``margin`` × its largest side on every side.
+    ``mesher``: ``tetwild`` (default), ``gmsh`` or ``auto`` (keyword)."""
     blo, bhi = container_box(surfaces, margin, margin_abs, box)
+    kw.setdefault("mesher", "tetwild")
     overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     return _complement(box_surface(blo, bhi), surfaces, "box-complement", resolution,
                        use_cache, name, overrides, box=(blo, bhi), **kw)
@@ -564,8 +714,9 @@ def complement_in_ball(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                        name: str = "complement", **kw) -> Domain:
     """Complement of closed surfaces in a ball (an icosphere, ``BALL_SUBDIVISIONS`` levels by
     default): given ``radius``/``center``, or centered on the surfaces' bounding box with radius
-    (1 + margin) × the farthest vertex."""
+    (1 + margin) × the farthest vertex. ``mesher``: ``tetwild`` (default), ``gmsh``, ``auto``."""
     c, radius = container_ball(surfaces, radius, center, margin, subdivisions)
+    kw.setdefault("mesher", "tetwild")
     overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     return _complement(sphere_surface(c, radius, subdivisions), surfaces, "ball-complement",
                        resolution, use_cache, name, overrides, ball=(c, float(radius)), **kw)
@@ -574,10 +725,11 @@ def complement_in_ball(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
 def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
                     container: str = "box", names: Sequence[str] | None = None,
                     resolution: str | dict | None = None, use_cache: bool = True,
-                    name: str = "link", **kw) -> Domain:
+                    name: str = "link", mesher: str | None = "auto", **kw) -> Domain:
     """Complement of the tubes of the given radius around a knot or link, in a box or a ball
     (``container``); ``kw`` go to :func:`complement_in_box` / :func:`complement_in_ball`.
-    The domain's loops are the meridians of the components."""
+    The domain's loops are the meridians of the components. ``mesher``: ``auto`` (gmsh when
+    it loads, else fTetWild), ``gmsh`` or ``tetwild``."""
     curves = kn.as_curves(curves)
     names = list(names) if names else (["K"] if len(curves) == 1 else
                                        [chr(ord("A") + k) for k in range(len(curves))])
@@ -585,7 +737,9 @@ def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int =
         raise MeshError(f"{len(names)} names for {len(curves)} components")
     kn.check_tube_clearance(curves, radius, names)
     tubes = [kn.tube_surface(c, radius, segments) for c in curves]
-    extra = dict(curves=curves, tube_radius=float(radius), component_names=names)
+    extra = dict(curves=curves, tube_radius=float(radius), component_names=names,
+                 mesher=mesher,
+                 holes_at=lambda h: [gmsh_tube(c, radius, segments, h) for c in curves])
     mesh_kw = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     if container == "box":
         box = container_box(tubes, kw.pop("margin", 0.25), kw.pop("margin_abs", None),
@@ -606,14 +760,28 @@ def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int =
 
 def solid_tube(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
                resolution: str | dict | None = None, use_cache: bool = True,
-               name: str = "solid-tube", **overrides) -> Domain:
+               name: str = "solid-tube", mesher: str | None = "auto",
+               **overrides) -> Domain:
     """The solid tube N_r(K) itself (a solid torus for a knot); its loops are the core
-    curves (generators of H_1 = Z^n)."""
+    curves (generators of H_1 = Z^n). ``mesher``: ``auto`` (gmsh for a knot when it loads),
+    ``gmsh`` or ``tetwild``."""
     curves = kn.as_curves(curves)
     kn.check_tube_clearance(curves, radius)
     V, F = kn.tube_surface(curves, radius, segments)
+    names = [f"core-{k + 1}" for k in range(len(curves))]
+    if len(curves) == 1 and resolve_mesher(mesher, generated=True) == "gmsh":
+        vol = kn.enclosed_volume(V, F)
+        check_self_intersection(V, F, "the solid's surface")
+        params = mesh_params(resolution, **overrides)
+        mesh, info, vol = _finish_gmsh(
+            lambda h: (gmsh_tube(curves[0], radius, segments, h), [],
+                       None if h is None else
+                       kn.enclosed_volume(*gmsh_tube(curves[0], radius, segments, h))),
+            1, vol, params, use_cache, name)
+        return Domain(mesh=mesh, kind="solid", surfaces=[(V, F)], loops=list(curves),
+                      component_names=names, expected_volume=vol, params=params, info=info,
+                      curves=curves, tube_radius=float(radius))
     d = solid_domain(V, F, resolution=resolution, use_cache=use_cache, name=name,
-                     loops=list(curves),
-                     component_names=[f"core-{k + 1}" for k in range(len(curves))],
-                     **overrides)
+                     loops=list(curves), component_names=names,
+                     mesher="tetwild" if mesher in (None, "auto") else mesher, **overrides)
     return Domain(**{**d.__dict__, "curves": curves, "tube_radius": float(radius)})

@@ -33,6 +33,10 @@ Presets (names are a contract, ``list_glued()``):
 * ``torus3-unknot`` — the unit 3-torus minus a voxel tube (grid cubes) around a round unknot:
   a complement whose gluing stays exact (:func:`torus3_minus_cells`); a stand-in for the smooth
   knot tube of Fig. 10, whose zero surface (:func:`disc_cocycle` class) is a flat disc.
+* ``torus3-unknot-smooth`` — the unit 3-torus minus the smooth round solid torus (R 0.25, r 0.09,
+  centre (1/2,1/2,1/2)): the cube minus the torus meshed by gmsh (OCC kernel) with opposite faces
+  periodic, so the paired faces' triangulations coincide and :func:`glue` identifies them by the
+  three translations (:func:`torus3_unknot_smooth`). H_1 = Z⁴.
 
 Face pairings of the dodecahedral spaces: the face with outward unit normal ``-n`` (plane
 ``n·x = -d``) is mapped onto the face ``n·x = d`` by the translation along the axis n by twice the
@@ -68,6 +72,7 @@ __all__ = [
     "platycosm",
     "torus3_minus_cells",
     "torus3_unknot",
+    "torus3_unknot_smooth",
     "disc_cocycle",
     "unknot_cells",
 ]
@@ -94,7 +99,8 @@ class Pairing:
 
 # ---------------------------------------------------------------------- generic quotient
 def glue(points: np.ndarray, tets: np.ndarray, pairings: Sequence[Pairing],
-         metric: Metric | None = None, name: str = "", tol: float = 1e-7) -> TetMesh:
+         metric: Metric | None = None, name: str = "", tol: float = 1e-7,
+         keep_boundary: bool = False) -> TetMesh:
     """Glue a tetrahedralized fundamental domain by its face pairings.
 
     ``points`` (n,3) model coordinates of D's vertices (distinct), ``tets`` (m,4) indices into
@@ -102,7 +108,9 @@ def glue(points: np.ndarray, tets: np.ndarray, pairings: Sequence[Pairing],
     (within ``tol`` times D's diameter) on a vertex of D are identified with it, and the classes are
     the connected components of that relation. Raises :class:`MeshError` when a boundary vertex
     has no partner (the triangulations of paired faces differ) or the quotient is not a closed
-    simplicial manifold (refine D).
+    simplicial manifold (refine D). ``keep_boundary``: D has boundary besides the paired faces
+    (an object carved out, every pairing with a ``face``): only vertices on the paired faces
+    need partners, and the result keeps the object's boundary.
     """
     points = np.asarray(points, dtype=np.float64)
     tets = np.asarray(tets, dtype=np.int64)
@@ -113,12 +121,14 @@ def glue(points: np.ndarray, tets: np.ndarray, pairings: Sequence[Pairing],
     tree = cKDTree(points)
     rows, cols = [], []
     matched = np.zeros(n, dtype=bool)
+    on_face = np.zeros(n, dtype=bool)
     for g in pairings:
         for h in (g, g.inverse()):
             cand = bnd
             if h.face is not None:
                 nrm, off = h.face
                 cand = bnd[np.abs(points[bnd] @ nrm - off) <= eps * np.linalg.norm(nrm)]
+                on_face[cand] = True
             img = points[cand] @ h.A.T + h.b
             dist, j = tree.query(img, distance_upper_bound=eps)
             ok = np.isfinite(dist)
@@ -126,8 +136,11 @@ def glue(points: np.ndarray, tets: np.ndarray, pairings: Sequence[Pairing],
             cols.append(j[ok])
             matched[cand[ok]] = True
             matched[j[ok]] = True
-    if not matched[bnd].all():
-        bad = bnd[~matched[bnd]]
+    need = bnd[on_face[bnd]] if keep_boundary else bnd
+    if keep_boundary and any(g.face is None for g in pairings):
+        raise MeshError("keep_boundary needs every pairing restricted to a face")
+    if not matched[need].all():
+        bad = need[~matched[need]]
         raise MeshError(
             f"{bad.size} boundary vertices of the fundamental domain have no partner under the "
             f"face pairings (e.g. at {points[bad[0]].tolist()}): the triangulations of paired "
@@ -141,6 +154,16 @@ def glue(points: np.ndarray, tets: np.ndarray, pairings: Sequence[Pairing],
     rep[label[::-1]] = np.arange(n)[::-1]  # first vertex of each class
     mesh = TetMesh.from_arrays(points[rep], label[tets], corner_coords=points[tets],
                                metric=metric or EUCLIDEAN, name=name)
+    if keep_boundary:  # the boundary triangles of D off the paired faces stay, no others
+        f = np.sort(tets[:, [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]]], axis=2).reshape(-1, 3)
+        _, inv, cnt = np.unique((f[:, 0] * n + f[:, 1]) * n + f[:, 2], return_inverse=True,
+                                return_counts=True)
+        once = f[cnt[inv.ravel()] == 1]
+        kept = int((~on_face[once].all(axis=1)).sum())
+        if mesh.boundary_triangles.size != kept:
+            raise MeshError(f"gluing '{name}' left {mesh.boundary_triangles.size - kept} "
+                            "triangles of the paired faces unglued")
+        return mesh
     if not mesh.closed:
         raise MeshError(
             f"gluing '{name}' left {mesh.boundary_triangles.size} boundary triangles: the face "
@@ -414,6 +437,20 @@ def torus3_unknot(n: int = 16, R: float = 0.25, r: float = 0.09) -> TetMesh:
                                name="torus3-unknot")
 
 
+def torus3_unknot_smooth(size: float = 0.06, R: float = 0.25, r: float = 0.09) -> TetMesh:
+    """The unit 3-torus minus the smooth solid torus (core circle of radius R about
+    (1/2, 1/2, 1/2) in the plane z = 1/2, tube radius r), meshed by gmsh with periodic opposite
+    faces (:func:`.gmsh_mesher.periodic_cube_minus_torus`, target edge ``size``) and glued by the
+    translations e_x, e_y, e_z. H_1 = Z⁴; volume 1 − 2π²Rr² up to the surface chord error."""
+    from .gmsh_mesher import periodic_cube_minus_torus
+
+    pts, tets = periodic_cube_minus_torus(size, R, r)
+    eye = np.eye(3)
+    pairs = [Pairing(eye, eye[i], (eye[i], 0.0)) for i in range(3)]
+    return glue(pts, tets, pairs, metric=EUCLIDEAN, name="torus3-unknot-smooth",
+                keep_boundary=True)
+
+
 def disc_cocycle(mesh: TetMesh, z: float = 0.5, R: float = 0.25,
                  center: tuple[float, float] = (0.5, 0.5)) -> np.ndarray:
     """Z2 phase (nt,) in {0, 0.5}: 1/2 on the triangles of the flat disc {z, ρ < R} (a union of
@@ -474,11 +511,13 @@ GLUED = {
     "seifert-weber": "Seifert-Weber space: dodecahedron, 3/10 turn, hyperbolic, H_1 = (Z5)^3",
     "rp3": "RP³: dodecahedron, 5/10 turn (antipodal), flat cone-manifold metric",
     "torus3-unknot": "unit 3-torus minus a voxel tube around an unknot (R 0.25, r 0.09)",
+    "torus3-unknot-smooth": "unit 3-torus minus a smooth round unknot tube (R 0.25, r 0.09; gmsh)",
 }
 #: named resolutions (coarse, preview, default, fine): cells per axis or cone subdivision m
 _NAMED_RES = {"torus3": (3, 4, 6, 12), "halfturn": (3, 4, 6, 12), "quarterturn": (3, 4, 4, 8),
               "hantzsche-wendt": (6, 6, 6, 10), "poincare-sphere": (2, 3, 4, 6),
-              "seifert-weber": (3, 3, 4, 6), "rp3": (2, 3, 4, 6), "torus3-unknot": (12, 12, 16, 24)}
+              "seifert-weber": (3, 3, 4, 6), "rp3": (2, 3, 4, 6), "torus3-unknot": (12, 12, 16, 24),
+              "torus3-unknot-smooth": (0.1, 0.07, 0.05, 0.035)}  # gmsh edge length
 _RES_NAMES = ("coarse", "preview", "default", "fine")
 
 
@@ -497,13 +536,17 @@ def glued_manifold(name: str, resolution: int | str | None = None) -> TetMesh:
         resolution = "default"
     if isinstance(resolution, str) and resolution in _RES_NAMES:
         res = _NAMED_RES[name][_RES_NAMES.index(resolution)]
+    elif name == "torus3-unknot-smooth":  # an explicit gmsh edge length
+        res = float(resolution)
     else:
         try:
             res = int(resolution)
         except ValueError:
             raise ValueError(f"resolution must be an integer or one of {', '.join(_RES_NAMES)}, "
                              f"not {resolution!r}") from None
-    if name == "torus3-unknot":
+    if name == "torus3-unknot-smooth":
+        mesh = torus3_unknot_smooth(float(res))
+    elif name == "torus3-unknot":
         mesh = torus3_unknot(res)
     elif name in PLATYCOSMS:
         mesh = platycosm(name, res)

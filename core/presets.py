@@ -21,6 +21,7 @@ Schema::
     [mesh]
     resolution = "default"                 # coarse | preview | default | fine
     scale = 1.0                            # multiplies the level's edge length
+    mesher = "auto"                        # auto (gmsh for tubes when it loads) | gmsh | tetwild
     [bundle]
     flip = ["K"]                           # loop names or indices with holonomy −1
     [solver]
@@ -57,6 +58,7 @@ class Preset:
     domain: dict
     resolution: str = "default"
     mesh_scale: float = 1.0
+    mesher: str = "auto"
     flip: tuple = ()  #: loop names (str) or indices (int) with holonomy −1
     order: int = 1
     k: int = 8
@@ -106,6 +108,7 @@ def _parse(path: Path) -> Preset:
         raise PresetError(f"preset {path}: unknown resolution {res!r}")
     return Preset(name=raw["name"], description=raw["description"], domain=dict(raw["domain"]),
                   resolution=res, mesh_scale=float(mesh.get("scale", 1.0)),
+                  mesher=str(mesh.get("mesher", "auto")),
                   flip=tuple(raw.get("bundle", {}).get("flip", ())),
                   order=int(solver.get("order", 1)), k=int(solver.get("k", 8)),
                   eigen_index=int(solver.get("eigen_index", 0)),
@@ -161,8 +164,11 @@ def block_with_holes(cells: list[int], size: float, holes: list[list[int]]
 
 
 def build_preset_domain(preset: Preset | str, resolution: str | None = None,
-                        use_cache: bool = True, num_threads: int | None = None) -> dm.Domain:
-    """Mesh a preset's domain (cached): ``resolution`` overrides the preset's level."""
+                        use_cache: bool = True, num_threads: int | None = None,
+                        mesher: str | None = None) -> dm.Domain:
+    """Mesh a preset's domain (cached): ``resolution`` overrides the preset's level, ``mesher``
+    the preset's mesher (``auto``: gmsh for link complements and solid tubes when it loads,
+    fTetWild otherwise and for the voxel solids)."""
     if isinstance(preset, str):
         preset = load_preset(preset)
     d = preset.domain
@@ -173,6 +179,7 @@ def build_preset_domain(preset: Preset | str, resolution: str | None = None,
         params["num_threads"] = int(num_threads)
     kind = d.get("type")
     name = preset.name
+    mesher = mesher or preset.mesher
     if kind == "link-complement":
         curves = preset_curves(d)
         kw = {}
@@ -183,16 +190,18 @@ def build_preset_domain(preset: Preset | str, resolution: str | None = None,
             kw["box"] = (d["box"][0], d["box"][1])
         return dm.link_complement(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
                                   container=d.get("container", "box"), names=d.get("names"),
-                                  resolution=params, use_cache=use_cache, name=name, **kw)
+                                  resolution=params, use_cache=use_cache, name=name,
+                                  mesher=mesher, **kw)
     if kind == "solid-tube":
         curves = preset_curves(d)
         return dm.solid_tube(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
-                             resolution=params, use_cache=use_cache, name=name)
+                             resolution=params, use_cache=use_cache, name=name, mesher=mesher)
     if kind == "solid-voxels":
         occ, loops = block_with_holes(d["cells"], float(d.get("size", 1.0)), d["holes"])
         V, F = dm.voxel_surface(occ, float(d.get("size", 1.0)))
         names = d.get("names") or [f"hole-{k + 1}" for k in range(len(loops))]
         return dm.solid_domain(V, F, resolution=params, use_cache=use_cache, name=name,
-                               loops=loops, component_names=names)
+                               loops=loops, component_names=names,
+                               mesher="tetwild" if mesher == "auto" else mesher)
     raise PresetError(f"preset {preset.name}: unknown domain type {kind!r} "
                       "(link-complement, solid-tube, solid-voxels)")

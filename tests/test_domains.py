@@ -210,14 +210,16 @@ def test_live_unknot_complement_and_cache(tmp_path, monkeypatch):
         pytest.skip("no fTetWild on this platform")
     monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
     cs = kn.unknot(1.0, 96)
-    d = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", num_threads=2)
+    d = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", num_threads=2,
+                           mesher="tetwild")
     box = np.prod(d.box[1] - d.box[0])
     exact = box - kn.tube_volume_exact(cs, 0.3, 10)
     assert abs(d.mesh.euclidean_volumes.sum() - exact) / exact < 0.01
     assert d.mesh.n_boundary_components == 2
     assert d.info["cached"] is False
     assert len(list((tmp_path / "meshes").glob("*.npz"))) == 1
-    d2 = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", num_threads=2)
+    d2 = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", num_threads=2,
+                            mesher="tetwild")
     assert d2.info["cached"] is True
     np.testing.assert_array_equal(d2.mesh.tets, d.mesh.tets)
     s = d2.summary()

@@ -1,0 +1,141 @@
+"""gmsh meshing of generated surfaces (knot / link tubes in a box or a ball): homology, boundary,
+exact volume, determinism, trefoil zero surfaces (Fig. 4), Hopf classes by component; and the
+smooth unknot tube in the flat 3-torus (periodic gmsh mesh glued exactly)."""
+
+import numpy as np
+import pytest
+
+from flatbundle.core import domains as dm
+from flatbundle.core import knots as kn
+from flatbundle.core import presets as ps
+from flatbundle.core.gmsh_mesher import gmsh_available, gmsh_unavailable_reason
+
+pytestmark = pytest.mark.skipif(not gmsh_available(), reason=str(gmsh_unavailable_reason()))
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("FLATBUNDLE_CACHE", str(tmp_path_factory.mktemp("gmsh-cache")))
+    yield
+    mp.undo()
+
+
+def _exact_box_minus_tubes(d: dm.Domain) -> float:
+    """Box volume minus the Pappus volume of the polygonal tubes (independent of the mesh)."""
+    seg = 12
+    return float(np.prod(d.box[1] - d.box[0])) - kn.tube_volume_exact(d.curves, d.tube_radius,
+                                                                        seg)
+
+
+@pytest.fixture(scope="module")
+def trefoil(cache):
+    return ps.build_preset_domain("trefoil", resolution="coarse")
+
+
+def test_trefoil_complement_via_gmsh(trefoil):
+    from flatbundle.core.topology import compute_topology
+
+    d = trefoil
+    assert d.info["mesher"] == "gmsh" and d.summary()["mesher"] == "gmsh"
+    assert d.mesh.n_components == 1 and d.mesh.n_boundary_components == 2
+    vol = d.mesh.euclidean_volumes.sum()
+    assert abs(vol - d.expected_volume) / d.expected_volume < 1e-9  # surfaces kept exactly
+    assert abs(vol - _exact_box_minus_tubes(d)) / vol < 0.01
+    t = compute_topology(d.mesh)
+    assert t.h1_rank == 1 and tuple(t.h1_torsion) == ()
+    q = dm.mesh_quality(d.mesh)
+    assert q["min_dihedral_deg"] > 5  # the Netgen optimizer removes slivers
+    assert d.info["seconds"] < 5
+
+
+def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):
+    monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
+    cs = kn.unknot(1.0, 96)
+    a = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", use_cache=False)
+    b = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
+    assert a.info["mesher"] == b.info["mesher"] == "gmsh" and b.info["cached"] is False
+    np.testing.assert_array_equal(a.mesh.points, b.mesh.points)
+    np.testing.assert_array_equal(a.mesh.tets, b.mesh.tets)
+    c = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
+    assert c.info["cached"] is True
+    np.testing.assert_array_equal(c.mesh.tets, a.mesh.tets)
+    tw = dm._cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "tetwild"})
+    gm = dm._cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "gmsh"})
+    assert tw != gm
+    with pytest.raises(dm.MeshError, match="unknown mesher"):
+        dm.link_complement(cs, 0.3, 10, resolution="coarse", mesher="netgen")
+
+
+def test_hopf_link_in_ball_via_gmsh(cache):
+    from flatbundle.core.naming import class_name, holonomy_for_flips, loop_holonomies
+    from flatbundle.core.pipeline import Pipeline
+
+    d = ps.build_preset_domain("hopf-link", resolution="coarse")
+    assert d.info["mesher"] == "gmsh" and d.kind == "ball-complement"
+    assert d.mesh.n_boundary_components == 3
+    pipe = Pipeline(d.mesh)
+    assert pipe.topology.h1_rank == 2 and pipe.topology.n_z2 == 2  # Z², 4 real bundles
+    assert abs(d.mesh.euclidean_volumes.sum() - d.expected_volume) / d.expected_volume < 1e-9
+    H = loop_holonomies(d.mesh, pipe.topology.z2_cocycles, d.loops)
+    names = d.component_names
+    seen = {}
+    for flips in ([0], [1], [0, 1]):
+        h = holonomy_for_flips(H, flips)
+        name = class_name(H, h, names)
+        assert name == "flip around " + ", ".join(names[j] for j in flips)
+        topo = pipe.run(h, order=1, k=2).surface.topology()
+        assert topo["watertight"] and topo["boundary_on_dM"]
+        seen[name] = topo
+    one = seen["flip around A"]
+    assert one["euler_characteristic"] == 0 and one["boundary_loops"] == 2 and one["orientable"]
+
+
+@pytest.mark.parametrize("name, chi, orientable", [
+    ("trefoil", 0, False),  # a band with three half-twists
+    ("trefoil-elongated", -1, True),  # a genus-1 Seifert surface
+])
+def test_trefoil_zero_surfaces_via_gmsh(cache, trefoil, name, chi, orientable):
+    from flatbundle.core.pipeline import Pipeline
+
+    d = trefoil if name == "trefoil" else ps.build_preset_domain(name, resolution="coarse")
+    assert d.info["mesher"] == "gmsh"
+    topo = Pipeline(d.mesh).run([1], order=1, k=2).surface.topology()
+    assert topo["boundary_loops"] == 1 and topo["components"] == 1
+    assert topo["euler_characteristic"] == chi and topo["orientable"] == orientable
+    assert topo["watertight"] and topo["boundary_on_dM"]
+
+
+def test_solid_tube_via_gmsh(cache):
+    from flatbundle.core.topology import compute_topology
+
+    d = ps.build_preset_domain("solid-torus", resolution="coarse")
+    assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 1
+    exact = kn.tube_volume_exact(d.curves, d.tube_radius, 16)
+    assert abs(d.mesh.euclidean_volumes.sum() - exact) / exact < 0.01
+    assert compute_topology(d.mesh).h1_rank == 1
+
+
+def test_user_surfaces_keep_tetwild_unless_asked(cache):
+    s = dm.box_surface([0, 0, 0], [1, 1, 1])
+    assert dm.resolve_mesher("auto", generated=False) == "tetwild"
+    d = dm.complement_in_box([s], margin_abs=0.5, resolution="coarse", mesher="gmsh")
+    assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 2
+    assert abs(d.mesh.euclidean_volumes.sum() - 7.0) < 1e-9
+
+
+def test_torus3_smooth_unknot(cache):
+    """Periodic gmsh mesh of the cube minus a round solid torus, glued: the cube's faces all
+    identified (the only boundary left is the tube), H_1 = Z⁴, volume 1 − 2π²Rr² within 1 %."""
+    from flatbundle.core.gluing import glued_manifold
+    from flatbundle.core.topology import compute_topology
+
+    mesh = glued_manifold("torus3-unknot-smooth", "coarse")
+    assert mesh.glued and mesh.n_components == 1 and mesh.n_boundary_components == 1
+    bnd = mesh.points[mesh.boundary_faces].reshape(-1, 3)  # tube vertices: not identified
+    dist = np.hypot(np.hypot(bnd[:, 0] - 0.5, bnd[:, 1] - 0.5) - 0.25, bnd[:, 2] - 0.5)
+    np.testing.assert_allclose(dist, 0.09, rtol=1e-6)  # on the torus surface
+    t = compute_topology(mesh)
+    assert t.h1_rank == 4 and tuple(t.h1_torsion) == ()
+    exact = 1 - 2 * np.pi**2 * 0.25 * 0.09**2
+    assert abs(mesh.euclidean_volumes.sum() - exact) / exact < 0.01
