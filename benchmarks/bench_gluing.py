@@ -39,7 +39,7 @@ def build_table(quick: bool) -> None:
             q = mesh_quality(m)
             v = fem.volume(m)
             print(f"{name:<16}{r:>4}{m.n_tets:>9}{m.n_vertices:>8}{dt:>9.3f}"
-                  f"{q['min_dihedral_deg']:>9.2f}{q['min_radius_ratio']:>9.3f}{v:>12.6f}"
+                  f"{q['min_dihedral_deg']:>9.2f}{q['radius_ratio_min']:>9.3f}{v:>12.6f}"
                   f"{v / EXACT_VOLUME[name] - 1:>10.1e}")
 
 

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import knots as kn
-from .mesh import MeshError, TetMesh
+from .mesh import MeshError, TetMesh, mesh_quality
 
 CACHE_VERSION = "domains-1"
 MESHERS = ("auto", "gmsh", "tetwild")
@@ -484,39 +484,6 @@ def validate_domain_mesh(points: np.ndarray, tets: np.ndarray, n_boundary: int,
                         f"by {100 * err:.2f} % (> {100 * rtol:g} %): the mesh does not follow the "
                         "input surface; use a finer resolution")
     return mesh
-
-
-def mesh_quality(mesh: TetMesh) -> dict:
-    """Minimum dihedral angle (degrees) and radius ratio 3·r_in/r_circ (1 = regular tet):
-    min, mean, and the count of tets with ratio < 0.1."""
-    X = mesh.corners
-    faces = [(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)]  # face i is opposite vertex i
-    nrm, area = [], []
-    for i, f in enumerate(faces):
-        n = np.cross(X[:, f[1]] - X[:, f[0]], X[:, f[2]] - X[:, f[0]])
-        ln = np.linalg.norm(n, axis=1)
-        n = n / ln[:, None]
-        out = np.sign(np.einsum("ij,ij->i", n, X[:, f[0]] - X[:, i]))  # away from vertex i
-        nrm.append(n * out[:, None])
-        area.append(ln / 2)
-    area = np.stack(area, 1)
-    angs = []  # interior dihedral at edge (a,b) = π − angle between outward normals of c, d
-    for c in range(4):
-        for d in range(c + 1, 4):
-            cosv = np.clip(np.einsum("ij,ij->i", nrm[c], nrm[d]), -1, 1)
-            angs.append(180.0 - np.degrees(np.arccos(cosv)))
-    dih = np.stack(angs, 1)
-    vol = np.abs(mesh.euclidean_volumes)
-    r_in = 3 * vol / area.sum(1)
-    # circumradius: |a|²(b×c)+|b|²(c×a)+|c|²(a×b) / (12 V)
-    a, b, c = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0], X[:, 3] - X[:, 0]
-    num = ((a * a).sum(1)[:, None] * np.cross(b, c) + (b * b).sum(1)[:, None] * np.cross(c, a)
-           + (c * c).sum(1)[:, None] * np.cross(a, b))
-    R = np.linalg.norm(num, axis=1) / (12 * vol)
-    rr = 3 * r_in / R
-    return {"min_dihedral_deg": float(dih.min()), "max_dihedral_deg": float(dih.max()),
-            "radius_ratio_min": float(rr.min()), "radius_ratio_mean": float(rr.mean()),
-            "n_radius_ratio_below_0.1": int((rr < 0.1).sum())}
 
 
 # ---------------------------------------------------------------------- domains

@@ -56,7 +56,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .mesh import MeshError, TetMesh, signed_volumes
+from .mesh import MeshError, TetMesh, mesh_quality
 from .metric import EUCLIDEAN, Metric, hyperbolic_klein, spherical_gnomonic
 from .structured import _kuhn_offsets
 
@@ -475,31 +475,6 @@ def klein_to_poincare(x: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- measurements
-def mesh_quality(mesh: TetMesh) -> dict:
-    """Shape quality in model coordinates: dihedral angles (degrees) and the radius ratio
-    ρ = 3 r_in / R_circ (1 for the regular tet)."""
-    c = mesh.corners
-    faces = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
-    p = c[:, faces]  # (m,4,3,3)
-    nrm = np.cross(p[:, :, 1] - p[:, :, 0], p[:, :, 2] - p[:, :, 0])
-    area2 = np.linalg.norm(nrm, axis=2)
-    # orient outward: the opposite vertex lies on the negative side
-    side = np.einsum("mfd,mfd->mf", nrm, c - p[:, :, 0])
-    nrm = -np.sign(side)[..., None] * nrm / area2[..., None]
-    ii, jj = np.triu_indices(4, 1)
-    cosang = np.einsum("mkd,mkd->mk", nrm[:, ii], nrm[:, jj])
-    dihedral = np.degrees(np.pi - np.arccos(np.clip(cosang, -1, 1)))
-    vol = np.abs(signed_volumes(c))
-    r_in = 3 * vol / (0.5 * area2.sum(1))
-    d = c[:, 1:] - c[:, :1]
-    rhs = 0.5 * np.einsum("mkd,mkd->mk", d, d)
-    cc = np.linalg.solve(d, rhs[..., None])[..., 0]
-    R = np.linalg.norm(cc, axis=1)
-    rho = 3 * r_in / R
-    return {"min_dihedral_deg": float(dihedral.min()), "max_dihedral_deg": float(dihedral.max()),
-            "min_radius_ratio": float(rho.min()), "mean_radius_ratio": float(rho.mean())}
-
-
 # ---------------------------------------------------------------------- presets
 #: preset name -> description
 GLUED = {

@@ -186,7 +186,7 @@ def test_quality(meshes):
         90.0)
     for name in ("quarterturn", "poincare-sphere", "seifert-weber"):
         q = mesh_quality(meshes[name])
-        assert q["min_dihedral_deg"] > 30.0 and q["min_radius_ratio"] > 0.6
+        assert q["min_dihedral_deg"] > 30.0 and q["radius_ratio_min"] > 0.6
 
 
 def _topology():
