@@ -78,7 +78,7 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--solver", default="auto")
     ap.add_argument("--k", type=int, default=10)
-    ap.add_argument("--trefoil-edge", type=float, default=0.0186,
+    ap.add_argument("--trefoil-edge", type=float, default=0.0159,
                     help="fTetWild relative edge length of the trefoil case (~230k tets)")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()

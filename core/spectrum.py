@@ -21,6 +21,7 @@ fixed phase (the entry of largest modulus is real positive); real pencils give r
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -336,6 +337,20 @@ def _lobpcg_amg(A, B, k, sigma, timer) -> tuple[np.ndarray, np.ndarray]:
     return vals[:k] + sigma, vecs[:, :k]
 
 
+def single_blas_thread() -> contextlib.AbstractContextManager:
+    """Limit every loaded BLAS (numpy's, scipy's, cvxopt's OpenBLAS) to one thread.
+
+    The shift-invert iteration is ~80 triangular solves with a few right-hand sides: BLAS
+    threads only add synchronisation, and competing pools made the eigensolve 3-4x slower on
+    2 cores (benchmarks/bench_pipeline.py: 1.16 s with one thread, 4.18 s with two, 143k-tet
+    trefoil complement). Uses threadpoolctl when installed, else does nothing."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a pinned dependency
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float | None = None,
                       solver: str = "auto", _timer: _Timer | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -361,11 +376,12 @@ def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float 
         t = time.perf_counter()
         fact = make_factorization(A - sigma * B, solver)
         timer.factor = time.perf_counter() - t
-        if cplx:
-            vals, vecs = _eigsh_hermitian(A.astype(np.complex128), B.astype(np.complex128),
-                                          k, sigma, fact, timer)
-        else:
-            vals, vecs = _eigsh_real(A, B, k, sigma, fact, timer)
+        with single_blas_thread():
+            if cplx:
+                vals, vecs = _eigsh_hermitian(A.astype(np.complex128),
+                                              B.astype(np.complex128), k, sigma, fact, timer)
+            else:
+                vals, vecs = _eigsh_real(A, B, k, sigma, fact, timer)
     order = np.argsort(vals, kind="stable")
     vals, vecs = np.asarray(vals[order]).real, vecs[:, order]
     norms = np.sqrt(np.einsum("ij,ij->j", vecs.conj(), B @ vecs).real)

@@ -4,8 +4,8 @@
                                                 [--out dist] [--no-download]
 
 1. ``pip download --only-binary=:all: --platform TAG --python-version 3.11 --no-deps`` of the
-   pinned wheels (scipy, pytetwild, cvxopt; never numpy: Blender ships its own) into ``wheels/``
-   (files already there are reused);
+   pinned wheels (scipy, pytetwild, cvxopt, threadpoolctl; never numpy: Blender ships its own)
+   into ``wheels/`` (files already there are reused);
 2. stage the repository in ``build/stage/flatbundle`` with those wheels written into the staged
    ``blender_manifest.toml`` (``wheels`` and ``platforms``; the source manifest stays wheel-free);
 3. validate and build with ``bl_pkg/cli/blender_ext.py build --split-platforms`` from the bpy
@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-WHEELS = {"scipy": "1.15.3", "pytetwild": "0.4.2", "cvxopt": "1.3.2"}
+WHEELS = {"scipy": "1.15.3", "pytetwild": "0.4.2", "cvxopt": "1.3.2", "threadpoolctl": "3.7.0"}
 PYTHON_VERSION = "3.11"
 #: Blender platform -> pip platform tags (pip also accepts older compatible tags of each)
 PLATFORMS = {
@@ -59,7 +59,8 @@ def wheels_for(platform: str, wheel_dir: Path) -> list[Path]:
     out = []
     for name, version in WHEELS.items():
         found = [p for p in sorted(wheel_dir.glob(f"{name}-{version}-*.whl"))
-                 if WHEEL_MATCH[platform] in p.name and ("cp311" in p.name or "py3" in p.name)]
+                 if p.name.endswith("-none-any.whl")
+                 or (WHEEL_MATCH[platform] in p.name and ("cp311" in p.name or "py3" in p.name))]
         if not found:
             raise FileNotFoundError(f"no {name} {version} wheel for {platform} in {wheel_dir}")
         out.append(found[-1])

@@ -179,3 +179,14 @@ def test_bad_arguments() -> None:
         spectrum.lowest_eigenpairs(asm.A, asm.B, k=2, solver="nope")
     with pytest.raises(ValueError, match="order"):
         fem.assemble(box_mesh(2), order=3)
+
+
+def test_eigensolve_runs_with_one_blas_thread():
+    """The shift-invert loop limits every BLAS pool to one thread (and restores it after)."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from flatbundle.core.spectrum import single_blas_thread
+
+    with single_blas_thread():
+        inside = [d["num_threads"] for d in threadpoolctl.threadpool_info()
+                  if d["user_api"] == "blas"]
+    assert inside and all(n == 1 for n in inside)
