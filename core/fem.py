@@ -207,11 +207,8 @@ def _psi_array(psi, order: int, m: int) -> np.ndarray | None:
     return psi.astype(np.float64)
 
 
-def _csr(dofs: np.ndarray, data: np.ndarray, n: int) -> sp.csr_matrix:
-    """Sum element matrices data (m,p,p) into an n x n CSR matrix."""
-    p = dofs.shape[1]
-    rows = np.repeat(dofs, p, axis=1).ravel()
-    cols = np.tile(dofs, (1, p)).ravel()
+def _csr(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> sp.csr_matrix:
+    """Sum element matrices data (m,p,p) into an n x n CSR matrix (rows/cols: their DOFs)."""
     mat = sp.coo_matrix((data.ravel(), (rows, cols)), shape=(n, n)).tocsr()
     mat.sum_duplicates()
     return mat
@@ -231,7 +228,15 @@ def assemble(mesh: TetMesh, psi=None, order: int = 1) -> Assembly:
     ps = _psi_array(psi, order, mesh.n_tets)
     if ps is not None:
         w = np.conj(ps)[:, :, None] * ps[:, None, :]
-        K = K * w
-        M = M * w
-    return Assembly(A=_csr(dofs, K, n), B=_csr(dofs, M, n), n_dofs=n, tet_dofs=dofs,
-                    order=order)
+        if np.iscomplexobj(w):
+            K, M = K * w, M * w
+        else:  # ±1: in place, no second copy of the element matrices
+            K *= w
+            M *= w
+        del w
+    p = dofs.shape[1]
+    rows = np.repeat(dofs, p, axis=1).ravel()
+    cols = np.tile(dofs, (1, p)).ravel()
+    A = _csr(rows, cols, K, n)
+    del K
+    return Assembly(A=A, B=_csr(rows, cols, M, n), n_dofs=n, tet_dofs=dofs, order=order)

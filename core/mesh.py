@@ -136,9 +136,10 @@ class TetMesh:
                 "the fundamental domain so that vertex ids form a simplicial complex"
             )
         vol = signed_volumes(corners)
-        ext = corners.reshape(-1, 3)
-        scale = float(np.max(ext.max(0) - ext.min(0))) or 1.0
-        tiny = np.abs(vol) <= 1e-12 * scale**3
+        # flat relative to the tet's own size (its longest edge), whatever the mesh's extent
+        edge = corners[:, LOCAL_EDGES[:, 1]] - corners[:, LOCAL_EDGES[:, 0]]
+        longest = np.sqrt(np.einsum("mkd,mkd->mk", edge, edge).max(1))
+        tiny = np.abs(vol) <= 1e-12 * longest**3
         if tiny.any():
             raise MeshError(
                 f"{_name_some(np.flatnonzero(tiny), 'tets')} are degenerate (zero volume); "

@@ -249,6 +249,8 @@ def _fix_phase(vecs: np.ndarray) -> np.ndarray:
 #: miss one copy of a 6-fold torus eigenvalue (single-vector Lanczos finds copies by round-off).
 _TOL = 0.0
 _NCV_FACTOR = 2.0
+#: pencils up to this size are solved densely (exact, and ARPACK needs k < n - 1)
+DENSE_MAX = 600
 
 
 def _ncv(k: int, n: int) -> int:
@@ -313,6 +315,9 @@ def _eigsh_hermitian(A, B, k, sigma, fact, timer) -> tuple[np.ndarray, np.ndarra
     Q = Z @ (U[:, keep] / np.sqrt(w[keep]))
     H = Q.conj().T @ (A @ Q)
     lam, V = np.linalg.eigh((H + H.conj().T) / 2)
+    if lam.size < k:
+        raise RuntimeError(f"the Hermitian eigensolve resolved only {lam.size} of {k} "
+                           "eigenpairs; ask for fewer (--k) or refine the mesh")
     return lam[:k], Q @ V[:, :k]
 
 
@@ -365,12 +370,21 @@ def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float 
     n = A.shape[0]
     if A.shape != B.shape or A.shape[0] != A.shape[1]:
         raise ValueError(f"A and B must be square of the same shape, got {A.shape}, {B.shape}")
-    if not 1 <= k < n:
-        raise ValueError(f"k must be in [1, n_dofs - 1] = [1, {n - 1}], got {k}")
+    if not 1 <= k <= n:
+        raise ValueError(f"k must be in [1, n_dofs] = [1, {n}], got {k}")
+    if solver != "lobpcg-amg" and resolve_solver(solver) not in FACTORIZATIONS:
+        raise ValueError(f"unknown solver {solver!r}; use auto, lobpcg-amg or one of "
+                         f"{', '.join(FACTORIZATIONS)}")
     sigma = default_shift(A, B) if shift is None else float(shift)
     timer = _timer if _timer is not None else _Timer()
     cplx = np.iscomplexobj(A.data) or np.iscomplexobj(B.data)
-    if solver == "lobpcg-amg":
+    if n <= DENSE_MAX:  # tiny meshes: LAPACK on the dense pencil (ARPACK needs k < n - 1)
+        from scipy.linalg import eigh
+
+        vals, vecs = eigh(A.toarray(), B.toarray(), subset_by_index=[0, k - 1])
+    elif k >= n - 1:
+        raise ValueError(f"k = {k} eigenpairs of {n} DOFs: ask for fewer than n_dofs - 1")
+    elif solver == "lobpcg-amg":
         vals, vecs = _lobpcg_amg(A, B, k, sigma, timer)
     else:
         t = time.perf_counter()
@@ -413,7 +427,8 @@ def compute_spectrum(mesh: TetMesh, psi=None, order: int = 1, k: int = 10,
     t1 = time.perf_counter()
     sigma = default_shift(asm.A, asm.B) if shift is None else float(shift)
     timer = _Timer()
-    vals, vecs = lowest_eigenpairs(asm.A, asm.B, k=min(k, asm.n_dofs - 1), shift=sigma,
+    kk = min(k, asm.n_dofs if asm.n_dofs <= DENSE_MAX else asm.n_dofs - 2)
+    vals, vecs = lowest_eigenpairs(asm.A, asm.B, k=kk, shift=sigma,
                                    solver=solver, _timer=timer)
     t2 = time.perf_counter()
     name = resolve_solver(solver)

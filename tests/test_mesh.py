@@ -112,3 +112,11 @@ def test_missing_and_surface_only_files(tmp_path):
     meshio.write(tmp_path / "s.vtu", meshio.Mesh(P[:3], [("triangle", np.array([[0, 1, 2]]))]))
     with pytest.raises(MeshError, match="no tetrahedra"):
         load_mesh(tmp_path / "s.vtu")
+
+
+def test_small_tets_far_apart_are_not_degenerate():
+    """Degeneracy is relative to each tet's own size, not to the mesh's extent."""
+    unit = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    pts = np.vstack([unit, 1e4 + 0.1 * unit])
+    m = TetMesh.from_arrays(pts, [[0, 1, 2, 3], [4, 5, 6, 7]])
+    assert m.n_components == 2

@@ -174,7 +174,7 @@ def test_constant_metric_scales_eigenvalues() -> None:
 def test_bad_arguments() -> None:
     asm = fem.assemble(box_mesh(2))
     with pytest.raises(ValueError, match="k must be"):
-        spectrum.lowest_eigenpairs(asm.A, asm.B, k=asm.n_dofs)
+        spectrum.lowest_eigenpairs(asm.A, asm.B, k=asm.n_dofs + 1)
     with pytest.raises(ValueError, match="unknown solver"):
         spectrum.lowest_eigenpairs(asm.A, asm.B, k=2, solver="nope")
     with pytest.raises(ValueError, match="order"):
@@ -190,3 +190,17 @@ def test_eigensolve_runs_with_one_blas_thread():
         inside = [d["num_threads"] for d in threadpoolctl.threadpool_info()
                   if d["user_api"] == "blas"]
     assert inside and all(n == 1 for n in inside)
+
+
+def test_tiny_meshes_take_the_dense_path_and_agree_with_arpack():
+    """Pencils up to DENSE_MAX DOFs are solved by LAPACK (ARPACK needs k < n - 1): every
+    eigenpair of a single tet, and the same numbers as the sparse path just above the limit."""
+    one = spectrum.compute_spectrum(box_mesh(1), None, 1, k=20)
+    assert one.dofs == 8 and len(one.eigenvalues) == 8 and abs(one.eigenvalues[0]) < 1e-12
+    asm = fem.assemble(box_mesh(9))  # 1000 DOFs > DENSE_MAX
+    assert asm.n_dofs > spectrum.DENSE_MAX
+    sparse_vals, _ = spectrum.lowest_eigenpairs(asm.A, asm.B, k=6)
+    from scipy.linalg import eigh
+
+    dense_vals = eigh(asm.A.toarray(), asm.B.toarray(), eigvals_only=True)[:6]
+    np.testing.assert_allclose(sparse_vals, dense_vals, rtol=1e-9, atol=1e-9)
