@@ -169,8 +169,10 @@ def z2_phase(cocycles: np.ndarray, holonomy: np.ndarray | list[int]) -> np.ndarr
 
 
 def u1_phase(cocycles: np.ndarray, angles: np.ndarray | list[float]) -> np.ndarray:
-    """Phase (turns) of the U(1) bundle with holonomy exp(2πi θ_j) around the j-th free
-    generator: ω = exp(2πi Σ θ_j c_j) for integer cocycles c_j (r, nt)."""
+    """Phase (turns) of the U(1) bundle of the class Σ θ_j c_j: ω = exp(2πi Σ θ_j c_j) for
+    integer cocycles c_j (r, nt). Its holonomy around a loop γ is exp(2πi Σ θ_j ⟨c_j, γ⟩), i.e.
+    exp(2πi θ_j) around loop j when the cocycles are dual to the loops
+    (naming.integer_dual_basis)."""
     th = np.asarray(angles, dtype=np.float64).ravel()
     cocycles = np.atleast_2d(cocycles)
     if th.size != cocycles.shape[0]:

@@ -117,6 +117,8 @@ def cmd_surface(args: argparse.Namespace) -> dict:
     from .pipeline import Pipeline
     from .surface_io import write_surface
 
+    if args.out and Path(args.out).suffix.lower() not in (".ply", ".obj"):
+        raise UsageError(f"--out must end in .ply or .obj, not {Path(args.out).suffix!r}")
     mesh = resolve_mesh(args.mesh, args.resolution)
     pipe = Pipeline(mesh)
     if getattr(args, "cut", False):
@@ -256,9 +258,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         out = args.func(args)
-    except (MeshError, UsageError, ValueError, OSError) as exc:
+    except (MeshError, UsageError, ValueError, OSError, RuntimeError) as exc:
+        # RuntimeError: a solver that did not converge, a topology self-check that failed
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"flatbundle: error: {msg}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("flatbundle: error: out of memory: use a coarser mesh (--resolution) or order 1",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("flatbundle: interrupted", file=sys.stderr)

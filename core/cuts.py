@@ -39,6 +39,7 @@ import scipy.sparse as sp
 from .bundle import _star_potential
 from .fem import _grads_and_volumes, element_matrices
 from .mesh import LOCAL_FACES, TetMesh
+from .topology import _step_triangles
 from .zeroset import ZeroSurface, _march
 
 __all__ = ["HarmonicCut", "cut_surface", "harmonic_potential", "harmonic_potentials"]
@@ -89,18 +90,11 @@ class HarmonicCut:
         loop = np.asarray(loop, dtype=np.int64)
         mesh = self.mesh
         nxt, prv = np.roll(loop, -1), np.roll(loop, 1)
-        tri_out = _shared_triangle(mesh, loop, nxt)
-        tri_in = _shared_triangle(mesh, loop, prv)
+        tri_out = _step_triangles(mesh, loop, nxt)
+        tri_in = _step_triangles(mesh, loop, prv)
         w = self.local_values
         return float((_face_value(mesh, w, loop, tri_out) - _face_value(mesh, w, loop, tri_in))
                      .sum())
-
-
-def _shared_triangle(mesh: TetMesh, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    hit = mesh.tet_neighbors[a] == b[:, None]
-    if not hit.any(1).all():
-        raise ValueError("consecutive tets of the loop are not adjacent")
-    return mesh.tet_triangles[a, np.argmax(hit, axis=1)]
 
 
 def _face_value(mesh: TetMesh, w: np.ndarray, tets: np.ndarray, tri: np.ndarray) -> np.ndarray:

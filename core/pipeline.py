@@ -78,9 +78,7 @@ def topology_summary(mesh: TetMesh, topo: Any) -> dict:
 
 
 def _volume(mesh: TetMesh) -> float:
-    """Riemannian volume of M in its metric (Euclidean volumes sum exactly)."""
-    if mesh.metric.is_euclidean:
-        return float(mesh.euclidean_volumes.sum())
+    """Riemannian volume of M in its metric."""
     from .fem import volume
 
     return float(volume(mesh))
@@ -221,14 +219,13 @@ class Pipeline:
                 "were computed (raise --k)"
             )
         b = self.bundle(holonomy)
-        vec = np.asarray(spec.eigenvectors[:, eigen])
-        if np.iscomplexobj(vec):
-            vec = vec.real
-        if b.trivial and eigen == 0 and spec.eigenvalues[0] < 1e-8 * max(
+        vec = np.asarray(spec.eigenvectors[:, eigen])  # zero_surface strips a global phase
+        if b.trivial and spec.eigenvalues[eigen] < 1e-8 * max(
                 1.0, abs(float(spec.eigenvalues[-1]))):
             raise ValueError(
-                "the first eigenfunction of the trivial bundle is constant and has no zero set: "
-                "choose a nontrivial class (--holonomy) or a higher --eigen"
+                f"eigenfunction {eigen} of the trivial bundle is constant (on each connected "
+                "piece) and has no zero set: choose a nontrivial class (--holonomy) or a "
+                "higher --eigen"
             )
         self._check()
         self.progress("surface", 0.0)

@@ -43,7 +43,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .mesh import LOCAL_EDGES, TetMesh
+from .mesh import LOCAL_EDGES, TetMesh, _components_per_group
 
 __all__ = ["ZeroSurface", "surface_topology", "zero_surface"]
 
@@ -296,7 +296,8 @@ def _march(mesh: TetMesh, nodes: np.ndarray, v: np.ndarray, s: np.ndarray, X: np
         xa, xb = X[r, a], X[r, b]
         xlo = np.where(swap[..., None], xb, xa)
         xhi = np.where(swap[..., None], xa, xb)
-        t = vlo / (vlo - vhi)
+        with np.errstate(invalid="ignore", divide="ignore"):  # 0/0 at two exact zeros
+            t = vlo / (vlo - vhi)
         t = np.where(vlo == 0.0, 0.0, np.where(vhi == 0.0, 1.0, t))
         p = xlo + t[..., None] * (xhi - xlo)
         return lo, hi, t, p
@@ -432,15 +433,6 @@ def _double_cover_labels(f: int, h1: np.ndarray, h2: np.ndarray,
     _, lab = connected_components(coo_matrix((np.ones(a.size), (a, b)), shape=(2 * f, 2 * f)),
                                   directed=False)
     return lab
-
-
-def _components_per_group(n_nodes: int, a: np.ndarray, b: np.ndarray,
-                          group: np.ndarray, n_groups: int) -> np.ndarray:
-    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes))
-    n_lab, lab = connected_components(g, directed=False)
-    cg = np.empty(n_lab, dtype=np.int64)
-    cg[lab] = group
-    return np.bincount(cg, minlength=n_groups)
 
 
 def surface_topology(triangles: np.ndarray) -> dict[str, Any]:

@@ -79,6 +79,7 @@ def test_ball_has_no_nontrivial_bundle(capsys, files):
     (["spectrum", "RING", "--holonomy", "1,1"], "needs 1 entries"),
     (["spectrum", "RING", "--holonomy", "x"], "comma-separated"),
     (["surface", "RING", "--eigen", "-1"], "out of range"),
+    (["surface", "RING", "--out", "s.stl"], "must end in .ply or .obj"),
 ])
 def test_errors_exit_2_one_line(capsys, files, argv, msg):
     argv = [files["ring"] if a == "RING" else a for a in argv]
