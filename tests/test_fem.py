@@ -47,12 +47,24 @@ def test_quadrature_exact(degree: int) -> None:
         assert got == pytest.approx(exact, rel=1e-12)
 
 
+class DiagonalMetric(Metric):
+    """G = diag(s)² (constant): the pull-back of the Euclidean metric by x ↦ s·x."""
+
+    def tensor(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x)
+        return np.broadcast_to(np.diag(np.square(self.params)), x.shape[:-1] + (3, 3)).copy()
+
+
 @pytest.mark.parametrize("order", [1, 2])
 def test_quadrature_path_matches_exact(order: int) -> None:
+    """An anisotropic constant metric diag(s)² on the mesh equals the Euclidean metric on the
+    mesh stretched by s: catches a G / G⁻¹ swap and a wrong √det G."""
     mesh = box_mesh(2)
-    K, M = fem.element_matrices(mesh, order)
-    K2, M2 = fem.element_matrices(with_metric(mesh, ScaledMetric("scaled", (1.0,))), order)
-    assert np.allclose(K, K2, atol=1e-13) and np.allclose(M, M2, atol=1e-15)
+    s = np.array([2.0, 1.0, 0.5])
+    stretched = TetMesh.from_arrays(mesh.points * s, mesh.tets)
+    K, M = fem.element_matrices(stretched, order)
+    K2, M2 = fem.element_matrices(with_metric(mesh, DiagonalMetric("diag", tuple(s))), order)
+    assert np.allclose(K, K2, atol=1e-12) and np.allclose(M, M2, atol=1e-14)
 
 
 @pytest.mark.parametrize("order", [1, 2])
