@@ -48,7 +48,7 @@ restriction is affine, as needed for P1/P2 continuity across the glued face.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +75,12 @@ __all__ = [
     "torus3_unknot_smooth",
     "disc_cocycle",
     "unknot_cells",
+    "carve",
+    "carved_dodecahedral",
+    "glued_domain",
+    "meridian_in",
+    "tube_inside",
+    "unroll_periodic",
 ]
 
 
@@ -474,7 +480,250 @@ def klein_to_poincare(x: np.ndarray) -> np.ndarray:
     return x / (1.0 + np.sqrt(1.0 - r2))
 
 
-# ---------------------------------------------------------------------- measurements
+# ---------------------------------------------------------------------- carving
+def tube_inside(curves: Sequence[np.ndarray], radius: float) -> Callable[[np.ndarray], np.ndarray]:
+    """Indicator of the closed solid tube N_r(K) = {x : dist(x, K) < r} around closed polylines
+    (model coordinates): ``inside(x (p,3)) -> (p,) bool``, by exact point–segment distances."""
+    segs = [(np.asarray(c, float), np.roll(np.asarray(c, float), -1, axis=0)) for c in curves]
+    a = np.concatenate([s[0] for s in segs])
+    b = np.concatenate([s[1] for s in segs])
+
+    def inside(x: np.ndarray) -> np.ndarray:
+        x = np.atleast_2d(np.asarray(x, float))
+        out = np.zeros(len(x), dtype=bool)
+        d = b - a
+        dd = np.einsum("sd,sd->s", d, d)
+        for lo in range(0, len(x), 4096):  # chunks of points × all segments (vectorized)
+            p = x[lo:lo + 4096, None, :] - a[None]
+            t = np.clip(np.einsum("psd,sd->ps", p, d) / dd, 0.0, 1.0)
+            dist2 = np.einsum("psd,psd->ps", p - t[..., None] * d, p - t[..., None] * d)
+            out[lo:lo + 4096] = dist2.min(1) < radius * radius
+        return out
+
+    return inside
+
+
+def _nonmanifold(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex ids of ``mesh`` (built unchecked) violating :meth:`TetMesh.check_manifold`:
+    pinched vertices, and both ends of pinched edges (edge star not one fan)."""
+    from .mesh import _components_per_group
+
+    nE, nV, m = len(mesh.edges), mesh.n_vertices, mesh.n_tets
+    a, b, _ = mesh.star_links("edge")
+    n_comp = _components_per_group(6 * m, a, b, mesh.tet_edges.ravel(), nE)
+    bd = np.bincount(mesh.triangle_edges[~mesh.interior_triangles].ravel(), minlength=nE)
+    bad_e = (n_comp != 1) | ((bd != 0) & (bd != 2))
+    a, b, _ = mesh.star_links("vertex")
+    n_comp = _components_per_group(4 * m, a, b, mesh.tets.ravel(), nV)
+    chi = (np.bincount(mesh.edges.ravel(), minlength=nV)
+           - np.bincount(mesh.triangles.ravel(), minlength=nV)
+           + np.bincount(mesh.tets.ravel(), minlength=nV))
+    bad_v = (n_comp != 1) | (chi != np.where(mesh.boundary_vertex_mask, 1, 2))
+    return np.flatnonzero(bad_v), np.unique(mesh.edges[bad_e].ravel())
+
+
+def carve(mesh: TetMesh, inside: Callable[[np.ndarray], np.ndarray], name: str | None = None,
+          max_iter: int = 30, info: dict | None = None) -> TetMesh:
+    """``mesh`` minus the tets whose centroid (model coordinates, ``mesh.corners``) satisfies
+    ``inside``, cleaned up to a manifold with boundary.
+
+    Removing tets by centroid can pinch the rest (a vertex whose remaining star is two cones,
+    an edge whose remaining star is two fans). Each round removes the whole star of every
+    offending vertex (and of both ends of every offending edge), which grows the carved region
+    by one layer there, until :meth:`TetMesh.check_manifold` passes; only the largest connected
+    component of the rest is kept. Works on glued meshes (the gluing is untouched away from the
+    object). ``info`` receives ``removed`` tets, cleanup ``rounds`` and ``grown`` tets."""
+    remove = np.asarray(inside(mesh.corners.mean(1)), dtype=bool)
+    first = int(remove.sum())
+    if first == 0:
+        raise MeshError("the carved object contains no tet centroid: refine the mesh")
+    cc = mesh.corner_coords
+    for rounds in range(max_iter):
+        keep = np.flatnonzero(~remove)
+        kept = mesh.tets[keep]
+        used = np.unique(kept)
+        sub = TetMesh.from_arrays(mesh.points, kept, corner_coords=None if cc is None else cc[keep],
+                                  metric=mesh.metric, name=name or mesh.name + "-carved",
+                                  check_manifold=False)
+        if sub.n_components > 1:  # keep the largest piece
+            lab = sub.tet_component_labels
+            big = np.argmax(np.bincount(lab))
+            remove[keep[lab != big]] = True
+            continue
+        bad_v, bad_e = _nonmanifold(sub)
+        bad = np.union1d(used[bad_v], used[bad_e])
+        if bad.size == 0:
+            sub.check_manifold()
+            if info is not None:
+                info.update(removed=int(remove.sum()), rounds=rounds,
+                            grown=int(remove.sum()) - first)
+            return sub
+        remove |= np.isin(mesh.tets, bad).any(axis=1)
+    raise MeshError(f"carving did not give a manifold after {max_iter} cleanup rounds: "
+                    "refine the mesh or thicken the object")
+
+
+def _fit_curve(curve: str, radius: float) -> list[np.ndarray]:
+    """A named curve family (knots.CURVES) centred at 0 and scaled to max |x| = ``radius``."""
+    from . import knots as kn
+
+    cs = kn.make_curves(curve)
+    allp = np.concatenate(cs)
+    c0 = allp.mean(0)
+    s = radius / np.linalg.norm(allp - c0, axis=1).max()
+    return [(c - c0) * s for c in cs]
+
+
+def _circle(c: np.ndarray, u: np.ndarray, v: np.ndarray, rho: float, t: np.ndarray) -> np.ndarray:
+    return c + rho * (np.cos(t)[:, None] * u + np.sin(t)[:, None] * v)
+
+
+def meridian_in(mesh: TetMesh, curve: np.ndarray, radius: float, n: int = 48) -> np.ndarray:
+    """A circle around ``curve`` (at the sample where the curve is farthest from itself) in its
+    normal plane, of the smallest radius ρ ∈ [1.2 r, 4 r] such that the annulus [0.95 ρ, ρ]
+    (which holds the polygon's chords) lies in ``mesh`` (outside the carved tets), checked at
+    16 n angles: a meridian of the carved tube. Raises MeshError if none fits."""
+    from . import knots as kn
+    from .topology import locate_points
+
+    T, N, B = kn.parallel_frames(curve)
+    phi = 2 * np.pi * np.arange(n) / n
+    dense = 2 * np.pi * np.arange(16 * n) / (16 * n)  # checked 16× denser than returned
+    for i in (0, len(curve) // 4, len(curve) // 2):
+        for rho in radius * np.linspace(1.2, 4.0, 15):
+            ring = np.concatenate([_circle(curve[i], N[i], B[i], f * rho, dense)
+                                   for f in (0.95, 1.0)])  # chords stay in this annulus
+            if (locate_points(mesh, ring) >= 0).all():
+                return _circle(curve[i], N[i], B[i], rho, phi)
+    raise MeshError("no meridian of the carved tube fits in the mesh")
+
+
+CARVED = {"seifert-weber-unknot": "seifert-weber", "poincare-sphere-unknot": "poincare-sphere"}
+#: carved object (curve family, max radius, tube radius), in units of the domain's inradius
+CARVE_DEFAULT = {"curve": "unknot", "radius": 0.5, "tube_radius": 0.2}
+
+
+def carved_dodecahedral(base: str, m: int, curve: str = "unknot", radius: float = 0.5,
+                        tube_radius: float = 0.2, info: dict | None = None
+                        ) -> tuple[TetMesh, list[np.ndarray]]:
+    """A dodecahedral space minus a solid tube N_r(K) placed in its fundamental dodecahedron
+    (paper Fig. 12): ``curve`` (a knots.CURVES family, centred, max radius ``radius``) and
+    ``tube_radius``, both in units of the dodecahedron's inradius (model coordinates). Returns
+    the carved mesh (:func:`carve`) and the curves. For an unknot (which bounds a disc in the
+    ball) H_1 = H_1(base) ⊕ Z: Seifert–Weber Z ⊕ (Z5)³, Poincaré sphere Z."""
+    mesh = dodecahedral_space(DODECAHEDRAL[base], m)
+    d = _inradius_of(base)
+    curves = _fit_curve(curve, radius * d)
+    out = carve(mesh, tube_inside(curves, tube_radius * d), name=f"{base}-{curve}", info=info)
+    return out, curves
+
+
+def unroll_periodic(vertices: np.ndarray, triangles: np.ndarray,
+                    box: tuple[np.ndarray, np.ndarray] | np.ndarray, copies: int = 1,
+                    axes: Sequence[int] = (0, 1, 2)) -> tuple[np.ndarray, np.ndarray]:
+    """A surface drawn in the fundamental box of a 3-torus, repeated in the neighbouring cells:
+    translates by ``k·L_a`` (L = hi - lo, k ∈ [-copies, copies]) along each axis in ``axes``
+    (all three: the 3×3×3 block for copies = 1). Pieces that the gluing joins meet up across
+    the cell walls. Returns (V', F') with the central copy first."""
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(triangles, dtype=np.int64)
+    lo, hi = (np.asarray(b, dtype=np.float64) for b in box)
+    L = hi - lo
+    rng = [range(-copies, copies + 1) if a in axes else range(1) for a in range(3)]
+    shifts = np.array(sorted(itertools.product(*rng), key=lambda k: np.abs(k).sum()), float)
+    Vs = (V[None] + (shifts * L)[:, None, :]).reshape(-1, 3)
+    Fs = (F[None] + (np.arange(len(shifts)) * len(V))[:, None, None]).reshape(-1, 3)
+    return Vs, Fs
+
+
+def _axis_loops(lo: np.ndarray, hi: np.ndarray, y0: float = 0.13, z0: float = 0.11,
+                eps: float = 1e-3) -> list[tuple[np.ndarray, bool]]:
+    """The three axis loops x, y, z of a 3-torus box: straight polylines across the box at the
+    generic offsets (y0, z0) (fractions of the sides), ends glued (``closed=False``)."""
+    out = []
+    for perm in ([0, 1, 2], [1, 0, 2], [1, 2, 0]):
+        t = np.array([eps, 1 - eps])
+        frac = np.stack([t, np.full(2, y0), np.full(2, z0)], 1)[:, perm]
+        out.append((lo + frac * (hi - lo), False))
+    return out
+
+
+def _inradius_of(name: str) -> float:
+    """Model-coordinate inradius of the dodecahedron of a dodecahedral space preset."""
+    return {"poincare-sphere": dodecahedron_inradius("spherical"),
+            "seifert-weber": dodecahedron_inradius("hyperbolic"), "rp3": 1.0}[name]
+
+
+def _dodecahedron_volume(d: float) -> float:
+    """Euclidean volume of the regular dodecahedron of inradius d: (1/3) d × total face area."""
+    verts, normals, faces = _dodecahedron()
+    p = verts[faces] * d  # (12,5,3)
+    c = p.mean(1, keepdims=True)
+    area = 0.5 * np.linalg.norm(np.cross(p - c, np.roll(p, -1, 1) - c), axis=2).sum()
+    return float(area * d / 3)
+
+
+def glued_domain(name: str, resolution: int | str | None = None, carve_params: dict | None = None):
+    """A :class:`.domains.Domain` (kind ``glued``) for :func:`glued_manifold` ``name`` or a
+    carved dodecahedral space (``CARVED``), with named loops where they are meaningful:
+
+    * 3-torus family: loops ``x, y, z`` (axis polylines, ends glued: ``(polyline, False)``),
+      plus the tube's meridian ``K`` for ``torus3-unknot*``; ``box`` = the fundamental cube;
+    * other platycosms: ``box`` = the fundamental box, no loops (classes named by index);
+    * carved dodecahedral spaces: the tube's meridian ``K``; ``surfaces`` = the tube.
+    ``expected_volume`` is the Euclidean model volume (exact for uncarved domains).
+    """
+    from .domains import Domain
+
+    info: dict = {}
+    loops: list = []
+    names: list[str] = []
+    box = None
+    expected = float("nan")
+    if name in CARVED:
+        base = CARVED[name]
+        res = _resolve_res(name, resolution)
+        cp = {**CARVE_DEFAULT, **(carve_params or {})}
+        mesh, curves = carved_dodecahedral(base, int(res), cp["curve"], float(cp["radius"]),
+                                           float(cp["tube_radius"]), info=info)
+        d = _inradius_of(base)
+        loops = [meridian_in(mesh, c, float(cp["tube_radius"]) * d) for c in curves]
+        names = ["K"] if len(curves) == 1 else [chr(65 + i) for i in range(len(curves))]
+        from . import knots as kn
+
+        r = float(cp["tube_radius"]) * d
+        expected = _dodecahedron_volume(d) - sum(np.pi * r * r * kn.curve_length(c)
+                                                 for c in curves)
+        info["carve"] = cp
+    else:
+        mesh = glued_manifold(name, resolution)
+        if name in PLATYCOSMS or name.startswith("torus3"):
+            lo = np.zeros(3) if name.startswith("torus3") or name == "hantzsche-wendt" else \
+                np.array([-0.5, -0.5, 0.0])
+            box = (lo, lo + 1.0)
+            expected = 1.0
+        if name.startswith("torus3"):
+            loops = _axis_loops(*box)
+            names = ["x", "y", "z"]
+        if name.startswith("torus3-unknot"):  # tube (R 0.25, r 0.09) about (1/2, 1/2, 1/2)
+            phi = 2 * np.pi * np.arange(64) / 64
+            loops.append(np.stack([0.75 + 0.2 * np.cos(phi), np.full(64, 0.5),
+                                   0.5 + 0.2 * np.sin(phi)], 1))
+            names.append("K")
+            expected = (float(mesh.euclidean_volumes.sum()) if name == "torus3-unknot"
+                        else 1 - 2 * np.pi**2 * 0.25 * 0.09**2)
+        if name in DODECAHEDRAL:
+            d = _inradius_of(name)
+            expected = _dodecahedron_volume(d)
+    surfaces = []
+    if not mesh.closed:  # the carved object's surface (interior to the fundamental domain)
+        used, F = np.unique(mesh.boundary_faces, return_inverse=True)
+        surfaces = [(mesh.points[used], F.reshape(-1, 3))]
+    return Domain(mesh=mesh, kind="glued", surfaces=surfaces, box=box, loops=loops,
+                  component_names=names, expected_volume=expected,
+                  params={"name": name, "resolution": resolution}, info=info)
+
+
 # ---------------------------------------------------------------------- presets
 #: preset name -> description
 GLUED = {
@@ -487,13 +736,32 @@ GLUED = {
     "rp3": "RP³: dodecahedron, 5/10 turn (antipodal), flat cone-manifold metric",
     "torus3-unknot": "unit 3-torus minus a voxel tube around an unknot (R 0.25, r 0.09)",
     "torus3-unknot-smooth": "unit 3-torus minus a smooth round unknot tube (R 0.25, r 0.09; gmsh)",
+    "seifert-weber-unknot": "Seifert-Weber space minus an unknotted solid torus in the "
+                            "fundamental dodecahedron, H_1 = Z+(Z5)^3 (Fig. 12)",
+    "poincare-sphere-unknot": "Poincaré sphere minus an unknotted solid torus, H_1 = Z",
 }
 #: named resolutions (coarse, preview, default, fine): cells per axis or cone subdivision m
 _NAMED_RES = {"torus3": (3, 4, 6, 12), "halfturn": (3, 4, 6, 12), "quarterturn": (3, 4, 4, 8),
               "hantzsche-wendt": (6, 6, 6, 10), "poincare-sphere": (2, 3, 4, 6),
               "seifert-weber": (3, 3, 4, 6), "rp3": (2, 3, 4, 6), "torus3-unknot": (12, 12, 16, 24),
-              "torus3-unknot-smooth": (0.1, 0.07, 0.05, 0.035)}  # gmsh edge length
+              "torus3-unknot-smooth": (0.1, 0.07, 0.05, 0.035),  # gmsh edge length
+              "seifert-weber-unknot": (5, 6, 8, 10), "poincare-sphere-unknot": (5, 6, 8, 10)}
 _RES_NAMES = ("coarse", "preview", "default", "fine")
+
+
+def _resolve_res(name: str, resolution: int | str | None) -> int | float:
+    """Cells per axis / cone subdivision m / gmsh edge length for a named or explicit level."""
+    if resolution is None:
+        resolution = "default"
+    if isinstance(resolution, str) and resolution in _RES_NAMES:
+        return _NAMED_RES[name][_RES_NAMES.index(resolution)]
+    if name == "torus3-unknot-smooth":  # an explicit gmsh edge length
+        return float(resolution)
+    try:
+        return int(resolution)
+    except ValueError:
+        raise ValueError(f"resolution must be an integer or one of {', '.join(_RES_NAMES)}, "
+                         f"not {resolution!r}") from None
 
 
 def list_glued() -> list[str]:
@@ -507,18 +775,9 @@ def glued_manifold(name: str, resolution: int | str | None = None) -> TetMesh:
     or one of the names coarse, preview, default, fine (the CLI's ``--resolution``)."""
     if name not in GLUED:
         raise ValueError(f"unknown glued manifold {name!r}; known: {', '.join(GLUED)}")
-    if resolution is None:
-        resolution = "default"
-    if isinstance(resolution, str) and resolution in _RES_NAMES:
-        res = _NAMED_RES[name][_RES_NAMES.index(resolution)]
-    elif name == "torus3-unknot-smooth":  # an explicit gmsh edge length
-        res = float(resolution)
-    else:
-        try:
-            res = int(resolution)
-        except ValueError:
-            raise ValueError(f"resolution must be an integer or one of {', '.join(_RES_NAMES)}, "
-                             f"not {resolution!r}") from None
+    if name in CARVED:
+        return glued_domain(name, resolution).mesh
+    res = _resolve_res(name, resolution)
     if name == "torus3-unknot-smooth":
         mesh = torus3_unknot_smooth(float(res))
     elif name == "torus3-unknot":

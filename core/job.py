@@ -148,7 +148,10 @@ def _preset_holonomy(spec: dict, pipe, domain) -> list[int] | None:
     from .naming import NamingError, holonomy_for_flips, loop_holonomies
     from .presets import load_preset
 
-    flips = load_preset(source["name"]).flip_indices(domain)
+    preset = load_preset(source["name"])
+    if getattr(preset, "flip_mode", "names") == "none":  # the trivial bundle
+        return [0] * int(pipe.topology.n_z2)
+    flips = preset.flip_indices(domain)
     if not flips or int(pipe.topology.n_z2) == 0:
         return None
     try:

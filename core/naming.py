@@ -18,15 +18,27 @@ class NamingError(ValueError):
     """The named loops do not determine the requested class."""
 
 
+def as_loop(loop) -> tuple[np.ndarray, bool]:
+    """``(polyline (k,3), closed)`` of a named loop. A loop is a closed polyline (an array), or
+    a pair ``(polyline, closed)``: ``closed=False`` for a polyline across a fundamental domain
+    whose two ends are glued (an axis loop of the 3-torus), closed up through the gluing by
+    :func:`.topology.holonomy_along_polyline`."""
+    if isinstance(loop, tuple) and len(loop) == 2 and isinstance(loop[1], bool | np.bool_):
+        return np.asarray(loop[0], dtype=np.float64), bool(loop[1])
+    return np.asarray(loop, dtype=np.float64), True
+
+
 def loop_holonomies(mesh: TetMesh, cocycles: np.ndarray, loops: list[np.ndarray]
                     ) -> np.ndarray:
-    """(g, L) uint8 Z2 holonomy of each cocycle around each closed polyline loop."""
+    """(g, L) uint8 Z2 holonomy of each cocycle around each loop (closed polylines, or
+    ``(polyline, closed)`` pairs, :func:`as_loop`)."""
     from .topology import holonomy_along_polyline
 
     g = np.atleast_2d(cocycles).shape[0]
     if g == 0 or not loops:
         return np.zeros((g, len(loops)), dtype=np.uint8)
-    cols = [holonomy_along_polyline(mesh, cocycles, np.asarray(p)) for p in loops]
+    cols = [holonomy_along_polyline(mesh, cocycles, p, closed=c)
+            for p, c in map(as_loop, loops)]
     return np.stack(cols, axis=1).astype(np.uint8)
 
 
@@ -111,13 +123,15 @@ def dual_basis(cocycles: np.ndarray, H: np.ndarray) -> np.ndarray | None:
 
 def integer_loop_holonomies(mesh: TetMesh, cocycles: np.ndarray, loops: list[np.ndarray]
                             ) -> np.ndarray:
-    """(r, L) int64 signed periods ⟨c_i, loop_j⟩ of integer cocycles around closed polylines."""
+    """(r, L) int64 signed periods ⟨c_i, loop_j⟩ of integer cocycles around loops (closed
+    polylines or ``(polyline, closed)`` pairs, :func:`as_loop`)."""
     from .topology import holonomy_along_polyline
 
     r = np.atleast_2d(cocycles).shape[0]
     if r == 0 or not loops:
         return np.zeros((r, len(loops)), dtype=np.int64)
-    cols = [holonomy_along_polyline(mesh, cocycles, np.asarray(p), integer=True) for p in loops]
+    cols = [holonomy_along_polyline(mesh, cocycles, p, integer=True, closed=c)
+            for p, c in map(as_loop, loops)]
     return np.stack(cols, axis=1).astype(np.int64)
 
 

@@ -10,7 +10,10 @@ Schema::
     description = "one line for `flatbundle presets`"
     figure = "Fig. 4"
     [domain]
-    type = "link-complement"               # | "solid-tube" | "solid-voxels"
+    type = "link-complement"               # | "solid-tube" | "solid-voxels" | "glued"
+    # glued closed manifolds (gluing.glued_domain): name = "torus3" (gluing.list_glued()), and
+    # for a carved dodecahedral space carve = { curve = "unknot", radius = 0.5,
+    # tube_radius = 0.2 } (units of the dodecahedron's inradius)
     curve = "trefoil"                      # a name in knots.CURVES (or `points` = [[x,y,z],...]
     curve_params = { elongation = 1.0 }    #  or `components` = [[[x,y,z],...], ...])
     names = ["K"]                          # component names (default K, or A, B, C, ...)
@@ -23,7 +26,8 @@ Schema::
     scale = 1.0                            # multiplies the level's edge length
     mesher = "auto"                        # auto (gmsh for tubes when it loads) | gmsh | tetwild
     [bundle]
-    flip = ["K"]                           # loop names or indices with holonomy −1
+    flip = ["K"]                           # loop names or indices with holonomy −1,
+                                           # or "all" (every generator) | "none" (trivial)
     [solver]
     order = 1
     k = 8
@@ -60,6 +64,7 @@ class Preset:
     mesh_scale: float = 1.0
     mesher: str = "auto"
     flip: tuple = ()  #: loop names (str) or indices (int) with holonomy −1
+    flip_mode: str = "names"  #: "names" (``flip``), "all" generators, "none" (trivial bundle)
     order: int = 1
     k: int = 8
     eigen_index: int = 0
@@ -71,7 +76,8 @@ class Preset:
         """JSON-ready one-preset description."""
         return {"name": self.name, "description": self.description, "figure": self.figure,
                 "domain": self.domain.get("type"), "resolution": self.resolution,
-                "flip": list(self.flip), "order": self.order, "k": self.k,
+                "flip": list(self.flip), "flip_mode": self.flip_mode,
+                "order": self.order, "k": self.k,
                 "eigen_index": self.eigen_index, "path": str(self.path) if self.path else None}
 
     def flip_indices(self, domain: dm.Domain) -> list[int]:
@@ -106,10 +112,17 @@ def _parse(path: Path) -> Preset:
     res = mesh.get("resolution", "default")
     if res not in dm.RESOLUTIONS:
         raise PresetError(f"preset {path}: unknown resolution {res!r}")
+    flip = raw.get("bundle", {}).get("flip", ())
+    mode = "names"
+    if isinstance(flip, str):
+        if flip not in ("all", "none"):
+            raise PresetError(f"preset {path}: flip must be a list of loop names, 'all' or "
+                              f"'none', not {flip!r}")
+        mode, flip = flip, ()
     return Preset(name=raw["name"], description=raw["description"], domain=dict(raw["domain"]),
                   resolution=res, mesh_scale=float(mesh.get("scale", 1.0)),
                   mesher=str(mesh.get("mesher", "auto")),
-                  flip=tuple(raw.get("bundle", {}).get("flip", ())),
+                  flip=tuple(flip), flip_mode=mode,
                   order=int(solver.get("order", 1)), k=int(solver.get("k", 8)),
                   eigen_index=int(solver.get("eigen_index", 0)),
                   figure=raw.get("figure", ""), path=path, raw=raw)
@@ -203,5 +216,15 @@ def build_preset_domain(preset: Preset | str, resolution: str | None = None,
         return dm.solid_domain(V, F, resolution=params, use_cache=use_cache, name=name,
                                loops=loops, component_names=names,
                                mesher="tetwild" if mesher == "auto" else mesher)
+    if kind == "glued":
+        from .gluing import glued_domain, list_glued
+
+        gname = d.get("name", name)
+        if gname not in list_glued():
+            raise PresetError(f"preset {preset.name}: unknown glued manifold {gname!r}; known: "
+                              f"{', '.join(list_glued())}")
+        # a custom edge-length dict (the add-on's "custom") has no meaning for a glued grid
+        glevel = level if isinstance(level, str) else preset.resolution
+        return glued_domain(gname, glevel, carve_params=d.get("carve"))
     raise PresetError(f"preset {preset.name}: unknown domain type {kind!r} "
-                      "(link-complement, solid-tube, solid-voxels)")
+                      "(link-complement, solid-tube, solid-voxels, glued)")

@@ -40,6 +40,8 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
         H = loop_holonomies(pipe.mesh, pipe.z2_basis, list(domain.loops))
     except ValueError:  # a named loop leaves the mesh: classes stay named by index
         H = np.zeros((pipe.topology.n_z2, 0), dtype=np.uint8)
+    if holonomy is None and preset.flip_mode == "none":  # the trivial bundle
+        holonomy = [0] * int(pipe.topology.n_z2)
     if holonomy is None:
         flips = preset.flip_indices(domain)
         holonomy = holonomy_for_flips(H, flips) if flips and H.size else None

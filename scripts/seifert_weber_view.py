@@ -8,7 +8,9 @@ small numpy point-splatting rasterizer (z-buffer, Lambert shading; dodecahedron 
 circular arcs, in black; the ideal sphere's outline in grey).
 
 Run: ``OMP_NUM_THREADS=1 .venv/bin/python scripts/seifert_weber_view.py [--m 4] [--order 1]
-[--eigen 1] [--out sw]`` → ``sw.obj``, ``sw.png``.
+[--eigen 1] [--out sw]`` → ``sw.obj``, ``sw.png``. ``--carved --m 8``: paper Fig. 12 proper, the
+spanning surface of the unknotted solid torus carved out of the space (grey), whose complement
+has H_1 = Z ⊕ (Z5)³ and one nontrivial real line bundle.
 """
 
 from __future__ import annotations
@@ -39,11 +41,10 @@ def view_rotation() -> np.ndarray:
     return rx @ ry
 
 
-def render(V: np.ndarray, F: np.ndarray, arcs: np.ndarray, size: int = 700) -> np.ndarray:
-    """Splat samples of the triangles (and the arcs) into a z-buffered RGB image."""
-    R = view_rotation()
-    P = V @ R.T
-    tri = P[F]  # (f,3,3)
+def _splat(V: np.ndarray, F: np.ndarray, rgb, R: np.ndarray, size: int
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Sample points (closer than a pixel) and Lambert-shaded colours of the triangles."""
+    tri = (V @ R.T)[F]  # (f,3,3)
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True) + 1e-300
     light = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
@@ -55,7 +56,18 @@ def render(V: np.ndarray, F: np.ndarray, arcs: np.ndarray, size: int = 700) -> n
     w = np.stack([a[keep], b[keep]], 1) / k
     bary = np.column_stack([1 - w.sum(1), w])  # (s,3)
     pts = np.einsum("sk,fkd->fsd", bary, tri).reshape(-1, 3)
-    col = np.repeat(shade, len(bary))[:, None] * np.array([220, 40, 40])
+    return pts, np.repeat(shade, len(bary))[:, None] * np.asarray(rgb, float)
+
+
+def render(V: np.ndarray, F: np.ndarray, arcs: np.ndarray, size: int = 700,
+           extra: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Splat samples of the triangles (red), of ``extra`` (grey: the carved object) and the
+    arcs into a z-buffered RGB image."""
+    R = view_rotation()
+    pts, col = _splat(V, F, (220, 40, 40), R, size)
+    if extra is not None:
+        p2, c2 = _splat(*extra, (175, 175, 175), R, size)
+        pts, col = np.vstack([pts, p2]), np.vstack([col, c2])
     arc = arcs @ R.T
     pts = np.vstack([pts, arc])
     col = np.vstack([col, np.zeros((len(arc), 3))])
@@ -91,11 +103,26 @@ def main() -> None:
     ap.add_argument("--order", type=int, default=1, choices=(1, 2))
     ap.add_argument("--eigen", type=int, default=1, help="eigenfunction index (0 is constant)")
     ap.add_argument("--out", type=Path, default=Path("seifert_weber"))
+    ap.add_argument("--carved", action="store_true",
+                    help="Fig. 12: the preset seifert-weber-unknot (an unknotted solid torus "
+                         "carved out; --m is then its cone subdivision) and the spanning surface "
+                         "of its one nontrivial bundle (flip around K; --eigen defaults to 0)")
     args = ap.parse_args()
-    mesh = glued_manifold("seifert-weber", args.m)
-    sp = compute_spectrum(mesh, order=args.order, k=args.eigen + 4)
-    print("eigenvalues:", np.round(sp.eigenvalues, 4))
-    zs = zero_surface(mesh, sp.eigenvectors[:, args.eigen], None, order=args.order)
+    extra = None
+    if args.carved:
+        from flatbundle.core.gluing import glued_domain
+        from flatbundle.core.pipeline import Pipeline
+
+        dom = glued_domain("seifert-weber-unknot", args.m)
+        res = Pipeline(dom.mesh).run([1], order=args.order, k=2, eigen=0)
+        print("eigenvalues (flip around K):", np.round(res.eigenvalues, 4))
+        zs = res.surface
+        extra = (klein_to_poincare(dom.surfaces[0][0]), dom.surfaces[0][1])
+    else:
+        mesh = glued_manifold("seifert-weber", args.m)
+        sp = compute_spectrum(mesh, order=args.order, k=args.eigen + 4)
+        print("eigenvalues:", np.round(sp.eigenvalues, 4))
+        zs = zero_surface(mesh, sp.eigenvectors[:, args.eigen], None, order=args.order)
     topo = zs.topology()
     print({k: topo[k] for k in ("euler_characteristic", "components", "boundary_loops",
                                 "orientable", "area")})
@@ -106,7 +133,7 @@ def main() -> None:
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in F]
     obj.write_text("\n".join(lines) + "\n")
     png = args.out.with_suffix(".png")
-    write_png(png, render(V, F, dodecahedron_arcs()))
+    write_png(png, render(V, F, dodecahedron_arcs(), extra=extra))
     print(f"wrote {obj} and {png}")
 
 

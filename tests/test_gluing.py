@@ -4,6 +4,8 @@ volumes, H_1 and the number of real line bundles, and the Poincaré sphere spect
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -283,3 +285,161 @@ def test_klein_to_poincare():
     # distance from 0: Klein r = tanh(s), Poincaré r = tanh(s/2)
     s = np.arctanh(np.linalg.norm(x, axis=1))
     assert np.allclose(np.linalg.norm(y, axis=1), np.tanh(s / 2))
+
+
+# ---------------------------------------------------------------------- presets (TOML)
+GLUED_PRESETS = ("torus3", "torus3-unknot", "torus3-unknot-smooth", "halfturn", "quarterturn",
+                 "hantzsche-wendt", "poincare-sphere", "seifert-weber", "rp3",
+                 "seifert-weber-unknot", "poincare-sphere-unknot")
+
+
+def test_glued_presets_are_toml_files():
+    from flatbundle.core.cli import main
+    from flatbundle.core.presets import list_presets, load_preset
+
+    by_name = {p.name: p for p in list_presets()}
+    for name in GLUED_PRESETS:
+        p = by_name[name]
+        assert p.domain["type"] == "glued" and p.domain["name"] in list_glued()
+        assert p.figure and p.k >= 1 and p.order in (1, 2)
+    assert by_name["torus3-unknot-smooth"].flip == ("K",)
+    assert load_preset("seifert-weber").flip_mode == "none"
+    assert load_preset("seifert-weber").eigen_index == 1  # the constant is mode 0
+    assert load_preset("rp3").flip_mode == "all" and load_preset("rp3").flip == ()
+    assert all(n in list_glued() for n in ("torus3", "seifert-weber-unknot"))  # CLI names
+    import contextlib
+    import io
+    import json
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["presets", "--json"]) == 0
+    names = [r["name"] for r in json.loads(buf.getvalue())["presets"]]
+    assert len(names) == len(set(names)) and set(GLUED_PRESETS) <= set(names)
+
+
+def test_torus3_axis_loops_name_the_eight_classes():
+    """The axis loops x, y, z (polylines across the cube, ends glued: closed=False) detect
+    H^1(T³; Z2) = Z2³: the holonomy matrix is invertible and the classes are "flip around x" ..."""
+    from flatbundle.core.naming import as_loop, loop_holonomies
+    from flatbundle.core.pipeline import Pipeline
+    from flatbundle.core.presets import build_preset_domain
+
+    d = build_preset_domain("torus3", resolution="coarse")
+    assert d.kind == "glued" and d.component_names == ["x", "y", "z"]
+    assert np.allclose(np.asarray(d.box), [[0, 0, 0], [1, 1, 1]])
+    assert [as_loop(lp)[1] for lp in d.loops] == [False] * 3
+    pipe = Pipeline(d.mesh)
+    H = loop_holonomies(d.mesh, pipe.topology.z2_cocycles, d.loops)
+    assert round(abs(np.linalg.det(H.astype(float)))) % 2 == 1
+    assert pipe.name_generators(d.loops, d.component_names) == [
+        "flip around x", "flip around y", "flip around z"]
+    # generator "flip around x": its zero set is a plane x = const (a flat torus)
+    res = pipe.run([1, 0, 0], order=1, k=2)
+    assert res.eigenvalues[0] == pytest.approx(4 * np.pi**2 / 4, rel=0.15)  # (2π·1/2)²
+    v = np.asarray(res.surface.vertices)
+    assert np.ptp(v[:, 0]) < 1e-9 and res.surface.topology()["euler_characteristic"] == 0
+
+
+def test_run_torus3_unknot_smooth_flat_membrane(tmp_path):
+    """`flatbundle run torus3-unknot-smooth`: the class flipping around the knot K only spans a
+    flat disc (Fig. 10 right), at height 1/2 to a small fraction of the mesh size."""
+    from flatbundle.core.gmsh_mesher import gmsh_available
+    from flatbundle.core.run import run_preset
+    from flatbundle.core.surface_io import read_surface
+
+    if not gmsh_available():
+        pytest.skip("gmsh is not available")
+    r = run_preset("torus3-unknot-smooth", tmp_path, resolution="coarse")
+    assert r["info"]["h1"] == {"rank": 4, "torsion": []}
+    assert r["generators"] == ["flip around x", "flip around y", "flip around z", "flip around K"]
+    assert r["class"] == "flip around K"
+    s = r["surface"]
+    assert (s["euler_characteristic"], s["boundary_loops"], s["components"]) == (1, 1, 1)
+    assert s["watertight"] and s["boundary_on_dM"]
+    assert s["area"] == pytest.approx(np.pi * (0.25 - 0.09) ** 2, rel=0.05)  # flat annulus-free
+    V, _ = read_surface(r["files"]["surface"])
+    assert np.abs(V[:, 2] - 0.5).max() < 0.01
+    assert r["domain"]["box"] == [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]
+
+
+def test_job_glued_preset_extras():
+    """The add-on's job on a glued preset: named generators, the cube as wire box, the tube."""
+    from flatbundle.core.job import run_job
+
+    s, a = run_job({"action": "analyze", "source": {"kind": "preset", "name": "torus3-unknot"},
+                    "resolution": "coarse"})
+    assert s["generators"] == ["flip around x", "flip around y", "flip around z", "flip around K"]
+    assert s["holonomy"] == [0, 0, 0, 1]
+    assert a["box"].shape == (2, 3) and len(a["tube_triangles"]) > 0
+    s, a = run_job({"action": "analyze", "source": {"kind": "preset", "name": "seifert-weber"},
+                    "resolution": "coarse"})
+    assert s["holonomy"] == [] and "box" not in a
+
+
+# ---------------------------------------------------------------------- carved objects
+def test_seifert_weber_minus_unknot():
+    """SWS minus an unknotted solid torus in a ball: H_1 = Z ⊕ (Z5)³, so exactly one nontrivial
+    real line bundle (flip around K); its zero surface is a watertight spanning surface with
+    boundary on the tube — a disc, as the unknot bounds one in the ball."""
+    from flatbundle.core.naming import loop_holonomies
+    from flatbundle.core.pipeline import Pipeline
+    from flatbundle.core.presets import build_preset_domain
+
+    d = build_preset_domain("seifert-weber-unknot", resolution="coarse")
+    m = d.mesh
+    assert m.glued and not m.closed and m.n_boundary_components == 1 and m.n_components == 1
+    pipe = Pipeline(m)
+    t = pipe.topology
+    assert (t.h1_rank, tuple(t.h1_torsion), t.n_z2) == (1, (5, 5, 5), 1)
+    assert loop_holonomies(m, t.z2_cocycles, d.loops).tolist() == [[1]]  # the meridian K
+    res = pipe.run([1], order=1, k=2)
+    s = res.surface.topology()
+    assert s["watertight"] and s["boundary_on_dM"] and s["orientable"]
+    assert (s["euler_characteristic"], s["boundary_loops"], s["components"]) == (1, 1, 1)
+    assert res.eigenvalues[0] > 0
+    # Riemannian volume: SWS (11.199) minus the tube, hyperbolic metric
+    from flatbundle.core.pipeline import topology_summary
+
+    assert 10.5 < topology_summary(m, t)["volume"] < 11.199
+
+
+def test_poincare_sphere_minus_unknot():
+    from flatbundle.core.gluing import carved_dodecahedral
+    from flatbundle.core.topology import compute_topology
+
+    m, curves = carved_dodecahedral("poincare-sphere", 5)
+    t = compute_topology(m)
+    assert (t.h1_rank, tuple(t.h1_torsion), t.n_z2) == (1, (), 1)
+    assert m.metric.name != "euclidean"
+
+
+def test_carve_cleans_up_pinches():
+    """A thin trefoil tube on a coarse mesh: removal by centroid pinches the rest; the cleanup
+    grows the carved set until the result is a manifold with boundary (validated)."""
+    from flatbundle.core.gluing import carve, carved_dodecahedral, tube_inside
+
+    info: dict = {}
+    m, _ = carved_dodecahedral("seifert-weber", 4, "trefoil", 0.6, 0.1, info=info)
+    assert info["rounds"] >= 1 and info["grown"] > 0
+    m.check_manifold()
+    assert not m.closed and m.n_components == 1
+    base = glued_manifold("torus3", 4)
+    with pytest.raises(MeshError, match="no tet centroid"):
+        carve(base, tube_inside([np.array([[0.5, 0.5, 0.5], [0.51, 0.5, 0.5],
+                                           [0.5, 0.51, 0.5]])], 1e-4))
+
+
+def test_unroll_periodic():
+    from flatbundle.core.gluing import unroll_periodic
+
+    V = np.array([[0.1, 0.2, 0.3], [0.9, 0.2, 0.3], [0.5, 0.8, 0.3]])
+    F = np.array([[0, 1, 2]])
+    box = (np.zeros(3), np.array([1.0, 2.0, 3.0]))
+    Vu, Fu = unroll_periodic(V, F, box)
+    assert Vu.shape == (81, 3) and Fu.shape == (27, 3)
+    assert np.allclose(Vu[:3], V)  # central copy first
+    shifts = np.round((Vu[Fu[:, 0]] - V[0]) / [1.0, 2.0, 3.0]).astype(int)
+    assert {tuple(s) for s in shifts} == set(itertools.product((-1, 0, 1), repeat=3))
+    Vx, Fx = unroll_periodic(V, F, box, copies=2, axes=(0,))
+    assert len(Fx) == 5 and np.allclose(np.sort(Vx[Fx[:, 0], 0]), 0.1 + np.arange(-2, 3))
