@@ -180,3 +180,29 @@ def u1_phase(cocycles: np.ndarray, angles: np.ndarray | list[float]) -> np.ndarr
             f"need one phase per free generator ({cocycles.shape[0]}), got {th.size}"
         )
     return np.mod(th @ cocycles.astype(np.float64), 1.0)
+
+
+def character_phase(topology, free: np.ndarray | list[float] | None = None,
+                    torsion: np.ndarray | list[int] | None = None,
+                    free_cocycles: np.ndarray | None = None) -> np.ndarray:
+    """Phase (turns) of the flat U(1) bundle of a character of H_1(M) (paper §8:
+    H^1(M;U(1)) = Hom(H_1(M), U(1))): Σ θ_j z_j on the free part (integer cocycles z_j,
+    ``free_cocycles`` or ``topology.integer_cocycles``, phases θ_j in turns) plus
+    Σ k_i c_i / d_i on the torsion summands Z_{d_i} (``topology.torsion_cocycles``, integers
+    k_i): its holonomy around torsion generator i is the root of unity exp(2πi k_i / d_i)."""
+    nt = topology.z2_cocycles.shape[1]
+    phase = np.zeros(nt)
+    if free is not None and len(free):
+        z = topology.integer_cocycles if free_cocycles is None else free_cocycles
+        phase += u1_phase(z, free)
+    if torsion is not None and len(torsion):
+        k = np.asarray(torsion, dtype=np.int64).ravel()
+        d = np.asarray(topology.torsion_orders, dtype=np.int64)
+        if k.size != d.size:
+            raise BundleError(
+                f"need one integer per torsion summand (orders {tuple(d.tolist())}), "
+                f"got {k.size}"
+            )
+        c = topology.torsion_cocycles.astype(np.float64)
+        phase += ((k % d)[:, None] * c / d[:, None]).sum(0)
+    return np.mod(phase, 1.0)

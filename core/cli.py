@@ -97,6 +97,8 @@ def cmd_spectrum(args: argparse.Namespace) -> dict:
     mesh = resolve_mesh(args.mesh, args.resolution)
     t0 = time.perf_counter()
     pipe = Pipeline(mesh)
+    if args.phases is not None or args.roots is not None:
+        return _character_spectrum(args, pipe, t0)
     h = pipe.resolve_holonomy(_holonomy(args.holonomy))
     spec = pipe.spectrum(h, args.order, args.k)
     out: dict[str, Any] = {
@@ -111,6 +113,36 @@ def cmd_spectrum(args: argparse.Namespace) -> dict:
     if pipe.topology.n_z2 == 0:
         out["note"] = "H^1(M;Z2) = 0: only the trivial bundle exists"
     return out
+
+
+def _numbers(text: str | None, kind: type, flag: str) -> list:
+    if text is None or text.strip() == "":
+        return []
+    try:
+        return [kind(x) for x in text.split(",")]
+    except ValueError as exc:
+        raise UsageError(f"{flag} takes comma-separated numbers, got {text!r}") from exc
+
+
+def _character_spectrum(args: argparse.Namespace, pipe: Any, t0: float) -> dict:
+    """``spectrum --phases θ,.. --roots k,..``: a complex flat bundle (a character of H_1)."""
+    topo = pipe.topology
+    free = _numbers(args.phases, float, "--phases")
+    roots = _numbers(args.roots, int, "--roots")
+    if roots and len(roots) != len(topo.torsion_orders):
+        raise UsageError(f"--roots needs {len(topo.torsion_orders)} integers (torsion orders "
+                         f"{list(topo.torsion_orders)}), got {len(roots)}")
+    spec = pipe.character_spectrum(free, roots, args.order, args.k)
+    return {
+        "eigenvalues": [float(v) for v in spec.eigenvalues],
+        "order": int(args.order),
+        "dofs": int(spec.dofs),
+        "holonomy": [],
+        "seconds": round(time.perf_counter() - t0, 4),
+        "solver": getattr(spec, "solver", ""),
+        "character": {"phases": free, "roots": roots,
+                      "torsion_orders": [int(d) for d in topo.torsion_orders]},
+    }
 
 
 def cmd_surface(args: argparse.Namespace) -> dict:
@@ -220,6 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("spectrum", help="lowest eigenvalues of the bundle Laplacian")
     common(sp)
     solve_opts(sp)
+    sp.add_argument("--phases", default=None,
+                    help="complex bundle: U(1) phase in turns per free generator of H_1")
+    sp.add_argument("--roots", default=None,
+                    help="complex bundle: k_i per torsion summand Z_d (holonomy e^{2πik/d})")
     sp.set_defaults(func=cmd_spectrum)
 
     sp = sub.add_parser("surface", help="zero surface of an eigenfunction and its topology")

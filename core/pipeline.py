@@ -72,6 +72,7 @@ def topology_summary(mesh: TetMesh, topo: Any) -> dict:
         "z2_generators": int(topo.n_z2),
         "real_line_bundles": 2 ** int(topo.n_z2),
         "components": mesh.n_components,
+        "torsion_orders": [int(d) for d in getattr(topo, "torsion_orders", ())],
         "metric": mesh.metric.name,
         "volume": _volume(mesh),
     }
@@ -200,6 +201,34 @@ class Pipeline:
         key = (h, int(order), int(k))
         if key not in self._spectra:
             b = self.bundle(list(h))
+            self._check()
+            self.progress("spectrum", 0.0)
+            self._spectra[key] = self._timed(
+                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k)
+            )
+        return self._spectra[key]
+
+    def character_spectrum(self, free: list[float] | None = None,
+                           torsion: list[int] | None = None, order: int = 1,
+                           k: int = 10) -> Any:
+        """Stage 4 for a complex flat bundle: the character of H_1 with phases ``free`` (turns,
+        one per free generator) and roots of unity exp(2πi k_i/d_i) (``torsion``: one integer
+        per torsion summand Z_{d_i}); the Laplacian is Hermitian."""
+        from .bundle import character_phase
+        from .spectrum import compute_spectrum
+
+        topo = self.topology
+        free = [float(x) for x in (free or [])]
+        torsion = [int(x) for x in (torsion or [])]
+        if free and len(free) != topo.h1_rank:
+            raise BundleError(f"--phases needs {topo.h1_rank} entries (one per free generator "
+                              f"of H_1), got {len(free)}")
+        key = ("character", tuple(free), tuple(torsion), int(order), int(k))
+        if key not in self._spectra:
+            phase = character_phase(topo, free, torsion)
+            self._check()
+            self.progress("bundle", 0.0)
+            b = self._timed("bundle", lambda: make_bundle(self.mesh, phase))
             self._check()
             self.progress("spectrum", 0.0)
             self._spectra[key] = self._timed(

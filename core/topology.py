@@ -70,6 +70,11 @@ class Topology:
     n_boundary_components: int
     closed: bool
     stats: dict = field(default_factory=dict)  #: reduction sizes and per-step seconds
+    #: (t, nt) int64: cochains c_i closed mod torsion_orders[i], one per cyclic torsion summand
+    #: Z_{d_i} of H_1; exp(2πi k c_i / d_i) is a flat U(1) connection with holonomy a d_i-th
+    #: root of unity (a character of the torsion subgroup)
+    torsion_cocycles: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int64))
+    torsion_orders: tuple[int, ...] = ()
 
     @property
     def z2_generators(self) -> int:
@@ -251,9 +256,7 @@ def closedness_defect(mesh: TetMesh, cochains: np.ndarray, modulus: int = 0,
     e, tri, coef = relations if relations is not None else edge_relations(mesh)
     ne, nt = len(mesh.edges), len(mesh.triangles)
     c = np.atleast_2d(np.asarray(cochains, dtype=np.int64))
-    if modulus:
-        coef = np.abs(coef)
-    B = coo_matrix((coef, (e, tri)), shape=(ne, nt)).tocsr()
+    B = coo_matrix((coef, (e, tri)), shape=(ne, nt)).tocsr()  # signed: exact mod any n
     s = B @ c.T
     if modulus:
         s = s % modulus
@@ -668,6 +671,11 @@ def compute_topology(mesh: TetMesh) -> Topology:
     N = (np.array(V[:, z2_cols] % 2, dtype=np.int64) if z2_cols
          else np.zeros((final.size, 0), dtype=np.int64))
     K = np.array(V[:, rank_R:], dtype=object)
+    tor_idx = [j for j, d in enumerate(diag) if abs(d) > 1]
+    tor_orders = tuple(abs(int(diag[j])) for j in tor_idx)
+    T = np.array([[int(x) % d for x in V[:, j]] for j, d in zip(tor_idx, tor_orders,
+                                                                   strict=True)],
+                 dtype=np.int64).reshape(len(tor_idx), final.size)  # (t, final), reduced mod d
     tm["smith"] = time.perf_counter() - t1
 
     # ---- lift to triangles: generator x -> sgn[x]·(surviving rep[x]) or 0 if rep[x] peeled
@@ -695,6 +703,11 @@ def compute_topology(mesh: TetMesh) -> Topology:
         vi = np.zeros((r, G), dtype=np.int64)
         vi[:, live] = Ki[src_col[live]].T * sgn[live]
         zi[:, gen_tri] = vi
+    zt = np.zeros((len(tor_orders), nt), dtype=np.int64)
+    if tor_orders:
+        vt = np.zeros((len(tor_orders), G), dtype=np.int64)
+        vt[:, live] = T[:, src_col[live]] * sgn[live]
+        zt[:, gen_tri] = vt % np.array(tor_orders)[:, None]
     pairing = (np.stack([loop_holonomy(mesh, z2, lp) for lp in loops], axis=1)
                if g else np.zeros((0, 0), dtype=np.uint8))
     tm["lift"] = time.perf_counter() - t1
@@ -704,6 +717,9 @@ def compute_topology(mesh: TetMesh) -> Topology:
         raise TopologyError("a Z2 cocycle is not closed (internal error)")
     if r and closedness_defect(mesh, zi, 0, rel).any():
         raise TopologyError("an integer cocycle is not closed (internal error)")
+    for c, d in zip(zt, tor_orders, strict=True):
+        if closedness_defect(mesh, c, d, rel).any():
+            raise TopologyError(f"a Z{d} torsion cocycle is not closed (internal error)")
     if g and not np.array_equal(pairing, np.eye(g, dtype=np.uint8)):
         raise TopologyError("cocycle/loop pairing is not the identity (internal error)")
     tm["verify"] = time.perf_counter() - t1
@@ -736,4 +752,6 @@ def compute_topology(mesh: TetMesh) -> Topology:
         n_boundary_components=int(mesh.n_boundary_components),
         closed=bool(mesh.closed),
         stats=stats,
+        torsion_cocycles=zt,
+        torsion_orders=tor_orders,
     )
