@@ -54,6 +54,19 @@ class FLATBUNDLE_PG_eigenvalue(bpy.types.PropertyGroup):
     value: FloatProperty(name="Eigenvalue", description="Laplacian eigenvalue", precision=5)
 
 
+def _apply_preset(self, _context) -> None:
+    """Choosing a preset adopts its element order, number of eigenpairs and eigen index."""
+    try:
+        from ..core.presets import load_preset
+
+        p = load_preset(self.preset)
+    except Exception:  # no presets installed: keep the current values
+        return
+    self.order = str(p.order) if p.order in (1, 2) else "1"
+    self.k = max(1, min(100, int(p.k)))
+    self.eigen = max(0, min(99, int(p.eigen_index)))
+
+
 class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
     """Settings of the Flat Bundle panel and the results of its last Analyze / Compute."""
 
@@ -68,8 +81,9 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
         description="Tetrahedral mesh of a 3-manifold (.vtu, .msh, .mesh, or .npz with "
                     "points and tets)")
     preset: EnumProperty(
-        name="Preset", items=preset_items,
-        description="Built-in preset: a knot, link or solid with its domain and bundle choice")
+        name="Preset", items=preset_items, update=_apply_preset,
+        description="Built-in preset: a knot, link, solid or closed manifold with its domain, "
+                    "bundle choice, element order and eigen index")
     domain: EnumProperty(
         name="Domain", default="BOX",
         description="Which 3-manifold the surface bounds",
@@ -79,8 +93,8 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
     resolution: EnumProperty(
         name="Resolution", default="preview",
         description="Tetrahedral mesh resolution of the domain (finer is slower)",
-        items=[("coarse", "Coarse", "Very coarse, unoptimized mesh: seconds"),
-               ("preview", "Preview", "Coarse unoptimized mesh for a quick look"),
+        items=[("coarse", "Coarse", "Very coarse mesh: seconds, for a first look"),
+               ("preview", "Preview", "Coarse mesh for a quick, fairly faithful look"),
                ("default", "Default", "Optimized mesh of moderate size"),
                ("fine", "Fine", "Fine optimized mesh: slow"),
                ("custom", "Custom", "Use the relative edge length below")])

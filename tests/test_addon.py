@@ -161,6 +161,17 @@ def test_every_property_has_a_tooltip(blender):
                 assert prop.description, f"{cls.__name__}.{prop.identifier} has no tooltip"
 
 
+def test_choosing_a_preset_adopts_its_solver_settings(blender):
+    """A preset names element order, eigenpairs and eigen index (DESIGN §6): the Poincaré
+    sphere's surface comes from eigenfunction 1 (0 is the constant)."""
+    s = blender.context.scene.flatbundle
+    s.source = "PRESET"
+    s.preset = "poincare-sphere"
+    assert s.eigen == 1
+    s.preset = "trefoil"
+    assert s.eigen == 0 and s.order == "1"
+
+
 def test_panel_draws_in_every_state(blender, ring_file):
     bpy = blender
     s = bpy.context.scene.flatbundle
