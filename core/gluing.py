@@ -615,6 +615,16 @@ def carved_dodecahedral(base: str, m: int, curve: str = "unknot", radius: float 
     d = _inradius_of(base)
     curves = _fit_curve(curve, radius * d)
     out = carve(mesh, tube_inside(curves, tube_radius * d), name=f"{base}-{curve}", info=info)
+    if curve == "unknot":  # the staircase tube must still be a solid torus: check H_1
+        from .topology import compute_topology
+
+        t0, t1 = compute_topology(mesh), compute_topology(out)
+        if (t1.h1_rank, t1.h1_torsion) != (t0.h1_rank + 1, t0.h1_torsion):
+            raise MeshError(
+                f"the carved tube is too thin for subdivision m = {m}: its complement has "
+                f"H_1 rank {t1.h1_rank} and torsion {t1.h1_torsion}, expected rank "
+                f"{t0.h1_rank + 1} and {t0.h1_torsion}; use a finer resolution (m >= 5)"
+            )
     return out, curves
 
 

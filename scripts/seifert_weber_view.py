@@ -99,7 +99,8 @@ def dodecahedron_arcs() -> np.ndarray:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--m", type=int, default=4, help="edgewise subdivision of the 60 cones")
+    ap.add_argument("--m", type=int, default=None,
+                    help="edgewise subdivision of the 60 cones (default 4; 6 with --carved)")
     ap.add_argument("--order", type=int, default=1, choices=(1, 2))
     ap.add_argument("--eigen", type=int, default=1, help="eigenfunction index (0 is constant)")
     ap.add_argument("--out", type=Path, default=Path("seifert_weber"))
@@ -108,6 +109,8 @@ def main() -> None:
                          "carved out; --m is then its cone subdivision) and the spanning surface "
                          "of its one nontrivial bundle (flip around K; --eigen defaults to 0)")
     args = ap.parse_args()
+    if args.m is None:
+        args.m = 6 if args.carved else 4
     extra = None
     if args.carved:
         from flatbundle.core.gluing import glued_domain
