@@ -498,3 +498,58 @@ def test_job_runner_cancel_leaves_no_process(tmp_path):
         os.kill(pid, 0)
     assert not (job.workdir / "result.json").exists()
     job.cleanup()
+
+
+@needs_topology
+def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_file):
+    """The interactive path (invoke → modal) without a window: the timers that Blender would
+    send are stand-in TIMER / ESC events; the child process, polling, progress and output
+    code are the real ones. Esc leaves the scene unchanged and no process behind."""
+    import tempfile
+    from types import SimpleNamespace
+
+    from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.runner import JobRunner
+
+    bpy = blender
+
+    class Modal(ops._FlatBundleJob):
+        action = "compute"
+
+        def __init__(self):
+            self.reports = []
+
+        def report(self, kind, msg):
+            self.reports.append((next(iter(kind)), msg))
+
+    def start(ctx):
+        op = Modal()
+        op._tmp = tempfile.mkdtemp(prefix="flatbundle-test-")
+        op._spec, op._name = ops.make_spec(ctx, "compute", op._tmp)
+        op._runner = JobRunner(op._spec).start()
+        op._timer = None
+        return op
+
+    s = bpy.context.scene.flatbundle
+    s.source, s.mesh_path, s.k = "FILE", ring_file, 4
+    with bpy.context.temp_override(**view3d_override(bpy)):
+        ctx = bpy.context
+        before = scene_state(bpy)
+        op = start(ctx)
+        pid = op._runner.process.pid
+        assert op.modal(ctx, SimpleNamespace(type="ESC")) == {"CANCELLED"}
+        assert scene_state(bpy) == before and op.reports[-1][0] == "WARNING"
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+        op = start(ctx)
+        stages = set()
+        for _ in range(1200):
+            result = op.modal(ctx, SimpleNamespace(type="TIMER"))
+            stages.add(op._runner.stage)
+            if result != {"PASS_THROUGH"}:
+                break
+            time.sleep(0.05)
+        assert result == {"FINISHED"}, op.reports
+        assert op.reports[-1][0] == "INFO" and "Surface" in op.reports[-1][1]
+        assert len(stages) >= 2  # progress lines were read while the child ran
+        check_surface_output(bpy, "ring")
