@@ -141,6 +141,9 @@ class Pipeline:
         if topo.n_z2 == 0:
             self.generator_names = []
             return []
+        if not loops:  # nothing to name them by: the topology's own dual loops, by number
+            self.generator_names = [f"generator {i + 1}" for i in range(topo.n_z2)]
+            return self.generator_names
         try:
             H = loop_holonomies(self.mesh, topo.z2_cocycles, list(loops))
         except ValueError:  # a loop leaves the mesh (e.g. a meridian crossing a tight wall)
