@@ -115,11 +115,67 @@ def cinquefoil(n: int = 320) -> list[Curve]:
     return torus_link(2, 5, R=2.0, r=1.0, n=n)
 
 
-def knot_5_2(n: int = 400) -> list[Curve]:
+def knot_5_2_lissajous(n: int = 400) -> list[Curve]:
     """Three-twist knot 5_2 as the Lissajous knot (3, 2, 7) with phases (0.7, 0.2, 0),
-    scaled by 2: (2 cos(3t + 0.7), 2 cos(2t + 0.2), 2 cos 7t)."""
+    scaled by 2: (2 cos(3t + 0.7), 2 cos(2t + 0.2), 2 cos 7t). Long (length 66) for its
+    largest tube radius 0.12: meshing it is slow; :func:`knot_5_2` is compact."""
     return [_sample(lambda t: 2.0 * np.stack([np.cos(3 * t + 0.7), np.cos(2 * t + 0.2),
                                               np.cos(7 * t)], 1), n)]
+
+
+def closed_braid(word: Sequence[int], strands: int, R: float = 2.0, spacing: float = 0.7,
+                 height: float = 0.4, per_crossing: int = 32) -> list[Curve]:
+    """Closure of a braid in a solid torus around the z-axis: generator ±i (1-based) crosses
+    the strands at radial positions i-1 and i (for +i the one moving outwards passes over).
+    Positions sit ``spacing`` apart around radius R; crossings bump by ±``height`` in z.
+    Returns one closed curve per cycle of the braid's permutation."""
+    steps = len(word)
+    pos = np.arange(strands)  # strand id at each position
+    segs = {j: [] for j in range(strands)}  # per strand: sampled (theta, rho, z) pieces
+    s = np.linspace(0.0, 1.0, per_crossing, endpoint=False)
+    ease = 0.5 - 0.5 * np.cos(np.pi * s)
+    for k, g in enumerate(word):  # a handful of crossings: not a loop over simplices
+        i = abs(int(g))
+        if not 1 <= i < strands:
+            raise ValueError(f"braid generator {g} needs 1 <= |g| < {strands}")
+        theta = 2 * np.pi * (k + s) / steps
+        new = pos.copy()
+        new[i - 1], new[i] = pos[i], pos[i - 1]
+        for p in range(strands):
+            rho = np.full_like(s, float(p))
+            z = np.zeros_like(s)
+            if p in (i - 1, i):
+                q = i if p == i - 1 else i - 1
+                rho = p + (q - p) * ease
+                over = (q > p) == (g > 0)
+                z = (1.0 if over else -1.0) * height * np.sin(np.pi * s) ** 2
+            segs[pos[p]].append((p, np.stack([theta, rho, z], 1)))
+        pos = new
+    # strand j ends the word at position where(pos == j); the closure continues from there
+    start_of = {j: segs[j][0][0] for j in range(strands)}
+    end_pos = {int(pos[p]): p for p in range(strands)}  # strand -> final position
+    by_start = {start_of[j]: j for j in range(strands)}
+    curves, seen = [], set()
+    for j0 in range(strands):
+        if j0 in seen:
+            continue
+        pieces, j = [], j0
+        while j not in seen:
+            seen.add(j)
+            pieces += [p for _, p in segs[j]]
+            j = by_start[end_pos[j]]
+        tr = np.concatenate(pieces)
+        r = R + (tr[:, 1] - (strands - 1) / 2) * spacing
+        pts = np.stack([r * np.cos(tr[:, 0]), r * np.sin(tr[:, 0]), tr[:, 2]], 1)
+        curves.append(resample_closed(pts, max(64, 8 * per_crossing * len(pieces) // 8)))
+    return curves
+
+
+def knot_5_2(n: int = 384) -> list[Curve]:
+    """Three-twist knot 5_2 as the closed 3-braid σ1³ σ2 σ1⁻¹ σ2 (KnotInfo's braid word):
+    compact (length ≈ 40 around radius 2), verified by its Alexander polynomial 2 − 3t + 2t²."""
+    (c,) = closed_braid([1, 1, 1, 2, -1, 2], 3, R=2.0, spacing=0.7, height=0.4)
+    return [resample_closed(c, n)]
 
 
 def hopf_link(n: int = 128) -> list[Curve]:
@@ -182,6 +238,7 @@ CURVES: dict[str, Callable[..., list[Curve]]] = {
     "figure-eight": figure_eight,
     "cinquefoil": cinquefoil,
     "knot-5-2": knot_5_2,
+    "knot-5-2-lissajous": knot_5_2_lissajous,
     "torus-knot": torus_knot,
     "torus-link": torus_link,
     "hopf-link": hopf_link,

@@ -217,3 +217,14 @@ def test_meridians_inside_ball_and_away_from_other_tubes():
         assert kn._segment_distance(m, cs).min() > r
         lk = [kn.linking_number(m, x) for x in cs]
         np.testing.assert_allclose(np.abs(lk), np.eye(2)[k], atol=0.02)
+
+
+def test_closed_braid_5_2_is_compact_and_verified():
+    """The closed 3-braid σ1³σ2σ1⁻¹σ2 is one knot with Δ = 2 − 3t + 2t² (5_2), smooth (no
+    kinks at crossing boundaries) and fat enough for the preset's tube radius 0.2."""
+    curves = kn.closed_braid([1, 1, 1, 2, -1, 2], 3)
+    assert len(curves) == 1
+    assert kn.alexander_polynomial(curves) == [2, -3, 2]
+    assert kn.max_tube_radius(kn.make_curves("knot-5-2")) > 0.25
+    assert len(kn.closed_braid([1, 1], 2)) == 2  # σ1² closes to the Hopf link
+    assert kn.alexander_polynomial(kn.make_curves("knot-5-2-lissajous")) == [2, -3, 2]
