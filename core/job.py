@@ -106,7 +106,7 @@ def _domain_extras(domain, show_surfaces: bool) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
     surfaces = getattr(domain, "surfaces", None) if show_surfaces else None
     pieces = [s for s in (_surface_arrays(t) for t in (surfaces or [])) if s is not None]
-    if pieces and getattr(domain, "kind", "") != "solid":
+    if pieces:  # tubes and obstacles; for a solid, its boundary (drawn see-through)
         offset = np.cumsum([0] + [len(v) for v, _ in pieces])
         arrays["tube_vertices"] = np.concatenate([v for v, _ in pieces])
         arrays["tube_triangles"] = np.concatenate(

@@ -117,7 +117,11 @@ def stage_and_render(coll: bpy.types.Collection, out_png: Path, samples: int, wi
     scene = bpy.context.scene
     objs = {o.name.rsplit(" ", 1)[-1]: o for o in coll.objects}
     container = objs.get("box") or objs.get("ball")
-    corners = np.array([v.co[:] for v in container.data.vertices])
+    if container is not None:
+        corners = np.array([v.co[:] for v in container.data.vertices])
+    else:  # a solid (no container): frame everything the run added
+        corners = np.vstack([np.array([v.co[:] for v in o.data.vertices])
+                             for o in coll.objects if o.type == "MESH" and len(o.data.vertices)])
     center = 0.5 * (corners.min(0) + corners.max(0))
     diag = float(np.linalg.norm(corners.max(0) - corners.min(0)))
     aspect = 3 / 4
