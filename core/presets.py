@@ -176,6 +176,26 @@ def block_with_holes(cells: list[int], size: float, holes: list[list[int]]
     return occ, loops
 
 
+def noisy_solid_tube(curves: list[np.ndarray], radius: float, segments: int, noise: float,
+                     seed: int = 0, **kw) -> dm.Domain:
+    """Paper Fig. 8 (influence of noise): the solid tube with every surface vertex moved
+    along its normal by a uniform random amount in ±noise·radius (fixed seed), meshed as an
+    arbitrary user surface (fTetWild). Loops and names as for the clean solid tube."""
+    curves = kn.as_curves(curves)
+    kn.check_tube_clearance(curves, radius * (1 + noise))
+    V, F = kn.tube_surface(curves, radius, segments)
+    n = np.zeros_like(V)  # area-weighted vertex normals
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    for j in range(3):  # the 3 corners of every triangle, vectorized over triangles
+        np.add.at(n, F[:, j], fn)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    rng = np.random.default_rng(seed)
+    V = V + n * (noise * radius * rng.uniform(-1.0, 1.0, len(V)))[:, None]
+    names = [f"core-{k + 1}" for k in range(len(curves))]
+    d = dm.solid_domain(V, F, loops=list(curves), component_names=names, mesher="tetwild", **kw)
+    return dm.Domain(**{**d.__dict__, "curves": curves, "tube_radius": float(radius)})
+
+
 def build_preset_domain(preset: Preset | str, resolution: str | None = None,
                         use_cache: bool = True, num_threads: int | None = None,
                         mesher: str | None = None) -> dm.Domain:
@@ -207,6 +227,10 @@ def build_preset_domain(preset: Preset | str, resolution: str | None = None,
                                   mesher=mesher, **kw)
     if kind == "solid-tube":
         curves = preset_curves(d)
+        if d.get("noise"):
+            return noisy_solid_tube(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
+                                    float(d["noise"]), int(d.get("noise_seed", 0)),
+                                    resolution=params, use_cache=use_cache, name=name)
         return dm.solid_tube(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
                              resolution=params, use_cache=use_cache, name=name, mesher=mesher)
     if kind == "solid-voxels":

@@ -17,7 +17,7 @@ FIXTURES = sorted(p.stem for p in FIX.glob("*.npz"))
 EXPECT = {"unknot": (2, 1), "unknot-outer": (2, 1), "trefoil": (2, 1), "trefoil-elongated": (2, 1),
           "hopf-link": (3, 2),
           "solid-torus": (1, 1),
-          "double-torus-cube": (1, 2)}
+          "double-torus-cube": (1, 2), "solid-torus-noisy": (1, 1)}
 CONTRACT_PRESETS = ["unknot", "unknot-outer", "trefoil", "trefoil-elongated", "figure-eight",
                     "cinquefoil", "knot-5-2", "hopf-link", "whitehead-link", "borromean-rings",
                     "torus-link-2-4", "solid-torus", "solid-torus-complement",

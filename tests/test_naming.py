@@ -145,3 +145,19 @@ def test_integer_dual_basis_of_hopf_meridians(hopf):
     for lp in topo.z2_loops:  # same Z2 classes: equal holonomy around a basis of H_1(M; Z2)
         assert np.array_equal(loop_holonomy(mesh, c % 2, lp), loop_holonomy(mesh, z2, lp))
     assert integer_dual_basis(topo.integer_cocycles, H[:, :1]) is None  # one loop: no basis
+
+
+def test_noise_does_not_move_the_cut_topology():
+    """Paper Fig. 8: 25 % random normal noise on the solid torus' surface (committed fTetWild
+    fixture) still gives one disc cutting the tube, with λ0 close to the clean solid's."""
+    res = {}
+    for name in ("solid-torus", "solid-torus-noisy"):
+        with np.load(FIX / f"{name}.npz") as z:
+            mesh = TetMesh.from_arrays(z["points"], z["tets"])
+        out = Pipeline(mesh).run([1], order=1, k=2)
+        topo = out.surface.topology()
+        assert (topo["euler_characteristic"], topo["boundary_loops"]) == (1, 1)
+        assert topo["watertight"] and topo["boundary_on_dM"] and topo["components"] == 1
+        res[name] = (out.eigenvalues[0], topo["area"])
+    (l0, a0), (l1, a1) = res["solid-torus"], res["solid-torus-noisy"]
+    assert abs(l1 - l0) / l0 < 0.15 and abs(a1 - a0) / a0 < 0.2
