@@ -53,7 +53,7 @@ def resolve_mesh(arg: str, resolution: str | None = None) -> TetMesh:
         return build_preset_domain(load_preset(arg), resolution=resolution).mesh
     if path.suffix:
         raise MeshError(f"mesh file not found: {arg}")
-    names = _glued_names() + _preset_names()
+    names = sorted(set(_glued_names()) | set(_preset_names()))
     hint = f"; known names: {', '.join(names)}" if names else ""
     raise UsageError(f"{arg!r} is neither a mesh file nor a known domain name{hint}")
 
