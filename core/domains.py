@@ -159,15 +159,10 @@ def sphere_surface(center: Sequence[float], radius: float,
                   [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
                   [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
                   [8, 6, 7], [9, 8, 1]])
+    from .gmsh_mesher import midpoint_subdivide  # pure numpy; gmsh itself loads lazily
+
     for _ in range(subdivisions):
-        e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-        ue, inv = np.unique(e, axis=0, return_inverse=True)
-        inv = inv.ravel().reshape(3, -1).T + len(V)
-        V = np.vstack([V, 0.5 * (V[ue[:, 0]] + V[ue[:, 1]])])
-        a, b, c = F.T
-        ab, bc, ca = inv.T
-        F = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
-                            np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+        V, F = midpoint_subdivide(V, F)
     V = V / np.linalg.norm(V, axis=1, keepdims=True) * radius + np.asarray(center, float)
     if kn.enclosed_volume(V, F) < 0:
         F = F[:, [0, 2, 1]]
@@ -352,17 +347,24 @@ def _tetrahedralize_cached(V, F, params: dict, use_cache: bool, info: dict):
     key = _cache_key(V, F, params)
     path = cache_dir() / "meshes" / f"{key}.npz"
     info["cache_file"] = str(path)
+    kw = {k: v for k, v in params.items() if k in _MESH_KEYS or k == "num_threads"}
+    return _cached_mesh(path, use_cache, info, "tetwild_seconds",
+                        lambda st: tetrahedralize_surface(V, F, stats=st, **kw))
+
+
+def _cached_mesh(path: Path, use_cache: bool, info: dict, seconds_key: str, mesh_fn):
+    """Return the (points, tets) cached at ``path``, or run ``mesh_fn(stats)`` and store its
+    result there (atomically; a broken cache file is remeshed and overwritten)."""
     if use_cache and path.exists():
         try:
             with np.load(path, allow_pickle=False) as z:
-                info.update(cached=True, seconds=0.0, tetwild_seconds=float(z["seconds"]))
+                info.update({"cached": True, "seconds": 0.0, seconds_key: float(z["seconds"])})
                 return z["points"], z["tets"]
         except (OSError, KeyError, ValueError):
-            pass  # a broken cache file is remeshed and overwritten
+            pass
     st: dict = {}
-    kw = {k: v for k, v in params.items() if k in _MESH_KEYS or k == "num_threads"}
-    pts, tets = tetrahedralize_surface(V, F, stats=st, **kw)
-    info.update(cached=False, seconds=st["seconds"], tetwild_seconds=st["seconds"])
+    pts, tets = mesh_fn(st)
+    info.update({"cached": False, "seconds": st["seconds"], seconds_key: st["seconds"]})
     if use_cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
@@ -408,23 +410,9 @@ def _gmsh_cached(outer, holes, size: float, params: dict, use_cache: bool, info:
     path = cache_dir() / "meshes" / f"{key}.npz"
     info.update(cache_file=str(path), mesher="gmsh", gmsh_size=float(size), **{
         f"gmsh_{k}": v for k, v in GMSH_OPTIONS.items()})
-    if use_cache and path.exists():
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                info.update(cached=True, seconds=0.0, mesher_seconds=float(z["seconds"]))
-                return z["points"], z["tets"]
-        except (OSError, KeyError, ValueError):
-            pass
-    st: dict = {}
-    pts, tets = mesh_region(outer, holes, size, algorithm=GMSH_OPTIONS["algorithm"],
-                            optimize=GMSH_OPTIONS["optimize"], threads=1, stats=st)
-    info.update(cached=False, seconds=st["seconds"], mesher_seconds=st["seconds"])
-    if use_cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-        np.savez_compressed(tmp, points=pts, tets=tets, seconds=st["seconds"])
-        os.replace(tmp, path)
-    return pts, tets
+    return _cached_mesh(path, use_cache, info, "mesher_seconds", lambda st: mesh_region(
+        outer, holes, size, algorithm=GMSH_OPTIONS["algorithm"],
+        optimize=GMSH_OPTIONS["optimize"], threads=1, stats=st))
 
 
 def _finish_gmsh(make_shells, n_boundary, expected_volume, params, use_cache, name):

@@ -223,6 +223,19 @@ def box_surface_grid(lo: Sequence[float], hi: Sequence[float],
     return V[first], inv.ravel()[F]
 
 
+def midpoint_subdivide(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One 1-to-4 midpoint subdivision of a triangle surface (orientation kept)."""
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    ue, inv = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)
+    inv = inv.ravel().reshape(3, -1).T + len(V)
+    V = np.vstack([V, 0.5 * (V[ue[:, 0]] + V[ue[:, 1]])])
+    a, b, c = F.T
+    ab, bc, ca = inv.T
+    F = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
+                        np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+    return V, F
+
+
 def refine_surface(V: np.ndarray, F: np.ndarray, size: float,
                    factor: float = 1.5) -> tuple[np.ndarray, np.ndarray]:
     """1-to-4 midpoint subdivision until the longest edge is at most ``factor`` × ``size``:
@@ -233,13 +246,7 @@ def refine_surface(V: np.ndarray, F: np.ndarray, size: float,
         e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
         if np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1).max() <= factor * size:
             return V, F
-        ue, inv = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)
-        inv = inv.ravel().reshape(3, -1).T + len(V)
-        V = np.vstack([V, 0.5 * (V[ue[:, 0]] + V[ue[:, 1]])])
-        a, b, c = F.T
-        ab, bc, ca = inv.T
-        F = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
-                            np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+        V, F = midpoint_subdivide(V, F)
 
 
 # ---------------------------------------------------------------------- periodic (issue 5)
