@@ -96,7 +96,7 @@ def cmd_spectrum(args: argparse.Namespace) -> dict:
 
     mesh = resolve_mesh(args.mesh, args.resolution)
     t0 = time.perf_counter()
-    pipe = Pipeline(mesh)
+    pipe = Pipeline(mesh, solver=args.solver)
     if args.phases is not None or args.roots is not None:
         return _character_spectrum(args, pipe, t0)
     h = pipe.resolve_holonomy(_holonomy(args.holonomy))
@@ -152,7 +152,7 @@ def cmd_surface(args: argparse.Namespace) -> dict:
     if args.out and Path(args.out).suffix.lower() not in (".ply", ".obj"):
         raise UsageError(f"--out must end in .ply or .obj, not {Path(args.out).suffix!r}")
     mesh = resolve_mesh(args.mesh, args.resolution)
-    pipe = Pipeline(mesh)
+    pipe = Pipeline(mesh, solver=args.solver)
     if getattr(args, "cut", False):
         return _cut_surface(args, pipe, write_surface)
     h = pipe.resolve_holonomy(_holonomy(args.holonomy))
@@ -221,7 +221,7 @@ def cmd_run(args: argparse.Namespace) -> dict:
 
     return run_preset(args.preset, Path(args.out), resolution=args.resolution,
                       order=args.order, k=args.k, eigen=args.eigen,
-                      holonomy=_holonomy(args.holonomy))
+                      holonomy=_holonomy(args.holonomy), solver=args.solver)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -244,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--order", type=int, choices=(1, 2), default=1,
                         help="finite element order (1 linear, 2 quadratic)")
         sp.add_argument("--k", type=int, default=10, help="number of eigenpairs")
+        sp.add_argument("--solver", default="auto",
+                        help="eigensolver: auto (CHOLMOD shift-invert), superlu-nd, or "
+                             "lobpcg-amg (needs pyamg; least memory for large P2 problems)")
 
     sp = sub.add_parser("info", help="topology: Betti numbers, H_1 with torsion, Z2 classes")
     common(sp)

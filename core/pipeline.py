@@ -93,8 +93,9 @@ class Pipeline:
     """Runs the stages on one mesh and caches their results between runs."""
 
     def __init__(self, mesh: TetMesh, progress: Progress | None = None,
-                 cancel: CancelCheck | None = None) -> None:
+                 cancel: CancelCheck | None = None, solver: str = "auto") -> None:
         self.mesh = mesh
+        self.solver = solver  #: spectrum.lowest_eigenpairs solver ('auto', 'lobpcg-amg', ...)
         self.progress = progress or _noop_progress
         self.cancel = cancel or (lambda: False)
         self._topology = None
@@ -207,7 +208,8 @@ class Pipeline:
             self._check()
             self.progress("spectrum", 0.0)
             self._spectra[key] = self._timed(
-                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k)
+                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k,
+                                         solver=self.solver)
             )
         return self._spectra[key]
 
@@ -235,7 +237,8 @@ class Pipeline:
             self._check()
             self.progress("spectrum", 0.0)
             self._spectra[key] = self._timed(
-                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k)
+                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k,
+                                         solver=self.solver)
             )
         return self._spectra[key]
 

@@ -22,7 +22,8 @@ from .pipeline import Pipeline, Progress, topology_summary
 
 def run_preset(name: str, out: Path, resolution: str | None = None, order: int | None = None,
                k: int | None = None, eigen: int | None = None,
-               holonomy: list[int] | None = None, progress: Progress | None = None) -> dict:
+               holonomy: list[int] | None = None, progress: Progress | None = None,
+               solver: str = "auto") -> dict:
     """Run preset ``name`` end to end and write its outputs into ``out``; returns the report."""
     from .presets import build_preset_domain, load_preset
     from .surface_io import write_surface
@@ -33,7 +34,7 @@ def run_preset(name: str, out: Path, resolution: str | None = None, order: int |
         progress("mesh", 0.0)
     domain = build_preset_domain(preset, resolution=resolution)
     t_mesh = time.perf_counter() - t0
-    pipe = Pipeline(domain.mesh, progress=progress)
+    pipe = Pipeline(domain.mesh, progress=progress, solver=solver)
     names = list(domain.component_names)
     generators = pipe.name_generators(list(domain.loops), names)
     try:

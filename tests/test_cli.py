@@ -102,3 +102,14 @@ def test_bad_mesh_file_exit_2(files):
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "degenerate" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_solver_choice_gives_the_same_spectrum(capsys, files):
+    """--solver lobpcg-amg (low memory) and the default CHOLMOD shift-invert agree."""
+    pytest.importorskip("pyamg")
+    ref = run_json(capsys, "spectrum", files["ring"], "--k", "4")
+    amg = run_json(capsys, "spectrum", files["ring"], "--k", "4", "--solver", "lobpcg-amg")
+    assert amg["solver"] == "lobpcg-amg"
+    np.testing.assert_allclose(amg["eigenvalues"], ref["eigenvalues"], rtol=1e-6)
+    assert main(["spectrum", files["ring"], "--solver", "nope"]) == 2
+    assert "unknown solver" in capsys.readouterr().err
