@@ -506,20 +506,8 @@ def tube_inside(curves: Sequence[np.ndarray], radius: float) -> Callable[[np.nda
 def _nonmanifold(mesh: TetMesh) -> tuple[np.ndarray, np.ndarray]:
     """Vertex ids of ``mesh`` (built unchecked) violating :meth:`TetMesh.check_manifold`:
     pinched vertices, and both ends of pinched edges (edge star not one fan)."""
-    from .mesh import _components_per_group
-
-    nE, nV, m = len(mesh.edges), mesh.n_vertices, mesh.n_tets
-    a, b, _ = mesh.star_links("edge")
-    n_comp = _components_per_group(6 * m, a, b, mesh.tet_edges.ravel(), nE)
-    bd = np.bincount(mesh.triangle_edges[~mesh.interior_triangles].ravel(), minlength=nE)
-    bad_e = (n_comp != 1) | ((bd != 0) & (bd != 2))
-    a, b, _ = mesh.star_links("vertex")
-    n_comp = _components_per_group(4 * m, a, b, mesh.tets.ravel(), nV)
-    chi = (np.bincount(mesh.edges.ravel(), minlength=nV)
-           - np.bincount(mesh.triangles.ravel(), minlength=nV)
-           + np.bincount(mesh.tets.ravel(), minlength=nV))
-    bad_v = (n_comp != 1) | (chi != np.where(mesh.boundary_vertex_mask, 1, 2))
-    return np.flatnonzero(bad_v), np.unique(mesh.edges[bad_e].ravel())
+    bad_e, bad_v = mesh.manifold_defects()
+    return bad_v, np.unique(mesh.edges[bad_e].ravel())
 
 
 def carve(mesh: TetMesh, inside: Callable[[np.ndarray], np.ndarray], name: str | None = None,

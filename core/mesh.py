@@ -348,8 +348,8 @@ class TetMesh:
         return int(self.tet_component_labels.max() + 1)
 
     # ------------------------------------------------------------------ validation
-    def check_manifold(self) -> None:
-        """Raise :class:`MeshError` unless every edge and vertex link is a disk or sphere.
+    def manifold_defects(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ids of the edges and vertices whose link is not a disk or a sphere.
 
         Edge star: the tets around an edge, linked through the triangles containing it, must be
         one cycle (interior edge) or one path ending on two boundary triangles.
@@ -358,34 +358,35 @@ class TetMesh:
         """
         _ = self.triangle_tets  # raises on triangles in > 2 tets
         nE, nV, m = len(self.edges), self.n_vertices, self.n_tets
-        # --- edges
-        node_edge = self.tet_edges.ravel()  # node k = 6*t + j
-        a, b, ek = self.star_links("edge")
-        n_comp = _components_per_group(6 * m, a, b, node_edge, nE)
-        tri_bd = ~self.interior_triangles
-        bd_per_edge = np.bincount(self.triangle_edges[tri_bd].ravel(), minlength=nE)
-        bad = np.flatnonzero((n_comp != 1) | ((bd_per_edge != 0) & (bd_per_edge != 2)))
+        a, b, _ = self.star_links("edge")
+        n_comp = _components_per_group(6 * m, a, b, self.tet_edges.ravel(), nE)
+        bd_per_edge = np.bincount(self.triangle_edges[~self.interior_triangles].ravel(),
+                                  minlength=nE)
+        bad_e = np.flatnonzero((n_comp != 1) | ((bd_per_edge != 0) & (bd_per_edge != 2)))
+        a, b, _ = self.star_links("vertex")
+        n_comp = _components_per_group(4 * m, a, b, self.tets.ravel(), nV)
+        chi = (np.bincount(self.edges.ravel(), minlength=nV)
+               - np.bincount(self.triangles.ravel(), minlength=nV)
+               + np.bincount(self.tets.ravel(), minlength=nV))
+        expect = np.where(self.boundary_vertex_mask, 1, 2)
+        bad_v = np.flatnonzero((n_comp != 1) | (chi != expect))
+        return bad_e, bad_v
+
+    def check_manifold(self) -> None:
+        """Raise :class:`MeshError` unless every edge and vertex link is a disk or sphere
+        (see :meth:`manifold_defects`)."""
+        bad, bad_v = self.manifold_defects()
         if bad.size:
             e = self.edges[bad[0]].tolist()
             raise MeshError(
                 f"non-manifold {_name_some(bad, 'edges')} (e.g. edge {e}): the tets around "
                 "them do not form a single fan; repair the surface or remesh"
             )
-        # --- vertices
-        node_vert = self.tets.ravel()
-        a, b, _ = self.star_links("vertex")
-        n_comp = _components_per_group(4 * m, a, b, node_vert, nV)
-        T = np.bincount(node_vert, minlength=nV)
-        E = np.bincount(self.triangles.ravel(), minlength=nV)
-        V = np.bincount(self.edges.ravel(), minlength=nV)
-        chi = V - E + T
-        expect = np.where(self.boundary_vertex_mask, 1, 2)
-        bad = np.flatnonzero((n_comp != 1) | (chi != expect))
-        if bad.size:
+        if bad_v.size:
             raise MeshError(
-                f"non-manifold {_name_some(bad, 'vertices')} (e.g. at {self.points[bad[0]]}): "
-                "their neighbourhood is not a ball or half-ball (pinched vertex); repair the "
-                "surface or remesh"
+                f"non-manifold {_name_some(bad_v, 'vertices')} (e.g. at "
+                f"{self.points[bad_v[0]]}): their neighbourhood is not a ball or half-ball "
+                "(pinched vertex); repair the surface or remesh"
             )
 
     def star_links(self, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
