@@ -199,19 +199,19 @@ class Pipeline:
 
     def spectrum(self, holonomy: list[int] | None, order: int = 1, k: int = 10) -> Any:
         """Stage 4: the lowest k eigenpairs of the bundle Laplacian (P1 or P2)."""
-        from .spectrum import compute_spectrum
-
         h = tuple(self.resolve_holonomy(holonomy))
         key = (h, int(order), int(k))
         if key not in self._spectra:
-            b = self.bundle(list(h))
-            self._check()
-            self.progress("spectrum", 0.0)
-            self._spectra[key] = self._timed(
-                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k,
-                                         solver=self.solver)
-            )
+            self._spectra[key] = self._solve(self.bundle(list(h)), order, k)
         return self._spectra[key]
+
+    def _solve(self, b: Bundle, order: int, k: int) -> Any:
+        from .spectrum import compute_spectrum
+
+        self._check()
+        self.progress("spectrum", 0.0)
+        return self._timed("spectrum", lambda: compute_spectrum(
+            self.mesh, b.psi(order), order=order, k=k, solver=self.solver))
 
     def character_spectrum(self, free: list[float] | None = None,
                            torsion: list[int] | None = None, order: int = 1,
@@ -220,7 +220,6 @@ class Pipeline:
         one per free generator) and roots of unity exp(2πi k_i/d_i) (``torsion``: one integer
         per torsion summand Z_{d_i}); the Laplacian is Hermitian."""
         from .bundle import character_phase
-        from .spectrum import compute_spectrum
 
         topo = self.topology
         free = [float(x) for x in (free or [])]
@@ -234,12 +233,7 @@ class Pipeline:
             self._check()
             self.progress("bundle", 0.0)
             b = self._timed("bundle", lambda: make_bundle(self.mesh, phase))
-            self._check()
-            self.progress("spectrum", 0.0)
-            self._spectra[key] = self._timed(
-                "spectrum", lambda: compute_spectrum(self.mesh, b.psi(order), order=order, k=k,
-                                         solver=self.solver)
-            )
+            self._spectra[key] = self._solve(b, order, k)
         return self._spectra[key]
 
     def surface(self, holonomy: list[int] | None, order: int = 1, k: int = 10,

@@ -139,29 +139,22 @@ def build_output(scene: bpy.types.Scene, source: str, summary: dict,
     scene.collection.children.link(coll)
     made: dict[str, bpy.types.Object] = {}
     label = class_label(summary.get("generators", []), holonomy)
+    def add(key: str, name: str, material, topology: dict | None = None) -> None:
+        me = mesh_from_arrays(name, arrays[f"{key}_vertices"], arrays[f"{key}_triangles"])
+        me.materials.append(material)
+        obj = bpy.data.objects.new(name, me)
+        if topology is not None:
+            obj["flatbundle_topology"] = str(topology)
+        coll.objects.link(obj)
+        made[key] = obj
+
     if "surface_vertices" in arrays and len(arrays["surface_triangles"]):
-        name = f"{source} surface ({label})"
-        me = mesh_from_arrays(name, arrays["surface_vertices"], arrays["surface_triangles"])
-        me.materials.append(two_sided_material())
-        obj = bpy.data.objects.new(name, me)
-        obj["flatbundle_topology"] = str(summary.get("surface", {}))
-        coll.objects.link(obj)
-        made["surface"] = obj
+        add("surface", f"{source} surface ({label})", two_sided_material(),
+            summary.get("surface", {}))
     if show_tube and "tube_vertices" in arrays:
-        name = f"{source} tube"
-        me = mesh_from_arrays(name, arrays["tube_vertices"], arrays["tube_triangles"])
-        me.materials.append(tube_material())
-        obj = bpy.data.objects.new(name, me)
-        coll.objects.link(obj)
-        made["tube"] = obj
+        add("tube", f"{source} tube", tube_material())
     if "cut_vertices" in arrays and len(arrays["cut_triangles"]):
-        name = f"{source} cut ({label})"
-        me = mesh_from_arrays(name, arrays["cut_vertices"], arrays["cut_triangles"])
-        me.materials.append(cut_material())
-        obj = bpy.data.objects.new(name, me)
-        obj["flatbundle_topology"] = str(summary.get("cut", {}))
-        coll.objects.link(obj)
-        made["cut"] = obj
+        add("cut", f"{source} cut ({label})", cut_material(), summary.get("cut", {}))
     if show_box and "ball" in arrays:
         made["ball"] = wire_sphere(f"{source} ball", arrays["ball"], coll)
     elif show_box and "box" in arrays:
