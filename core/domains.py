@@ -422,21 +422,32 @@ def _finish_gmsh(make_shells, n_boundary, expected_volume, params, use_cache, na
     t0 = time.perf_counter()
     outer, holes, exp = make_shells(None)
     size = gmsh_size(params, np.concatenate([outer[0], *[h[0] for h in holes]]))
-    for attempt in range(MESH_RETRIES + 1):
+
+    def once(size: float):
         outer, holes, exp = make_shells(size)
         expected = expected_volume if exp is None else exp
-        try:
-            pts, tets = _gmsh_cached(outer, holes, size, params, use_cache, info)
-            mesh = validate_domain_mesh(pts, tets, n_boundary, expected, name=name)
-            break
-        except MeshError as exc:
-            if attempt == MESH_RETRIES:
-                raise MeshError(f"{exc} (after {attempt} remeshing attempts with smaller "
-                                "gmsh sizes)") from exc
-            size *= 0.8
-            info.setdefault("retries", []).append(str(exc).split(":")[0])
+        pts, tets = _gmsh_cached(outer, holes, size, params, use_cache, info)
+        return validate_domain_mesh(pts, tets, n_boundary, expected, name=name), expected
+
+    mesh, expected = _with_retries(once, size, lambda s: 0.8 * s, "smaller gmsh sizes", info)
     info["total_seconds"] = time.perf_counter() - t0
     return mesh, info, expected
+
+
+def _with_retries(once, state, smaller, what: str, info: dict):
+    """``once(state)`` (mesh + validate), retried up to ``MESH_RETRIES`` times with
+    ``smaller(state)`` when validation raises :class:`MeshError`; the reasons go into
+    ``info["retries"]``."""
+    for attempt in range(MESH_RETRIES + 1):
+        try:
+            return once(state)
+        except MeshError as exc:
+            if attempt == MESH_RETRIES:
+                raise MeshError(f"{exc} (after {attempt} remeshing attempts with {what})"
+                                ) from exc
+            state = smaller(state)
+            info.setdefault("retries", []).append(str(exc).split(":")[0])
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def gmsh_tube(curve: np.ndarray, radius: float, segments: int,
@@ -484,22 +495,20 @@ MESH_RETRIES = 2
 def _finish(V, F, n_boundary, expected_volume, params, use_cache, name):
     info: dict = {}
     t0 = time.perf_counter()
-    params = dict(params)
-    for attempt in range(MESH_RETRIES + 1):
+    def once(params: dict) -> TetMesh:
         pts, tets = _tetrahedralize_cached(V, F, params, use_cache, info)
-        try:
-            mesh = validate_domain_mesh(pts, tets, n_boundary, expected_volume, name=name)
-            break
-        except MeshError as exc:
-            if attempt == MESH_RETRIES:
-                raise MeshError(f"{exc} (after {attempt} remeshing attempts with shorter "
-                                "edges)") from exc
-            for key in ("edge_length_fac", "edge_length_abs"):
-                if params.get(key):
-                    params[key] = 0.8 * params[key]
-            if not params.get("edge_length_fac") and not params.get("edge_length_abs"):
-                params["edge_length_fac"] = 0.8 * 0.05
-            info.setdefault("retries", []).append(str(exc).split(":")[0])
+        return validate_domain_mesh(pts, tets, n_boundary, expected_volume, name=name)
+
+    def shorter(params: dict) -> dict:
+        params = dict(params)
+        for key in ("edge_length_fac", "edge_length_abs"):
+            if params.get(key):
+                params[key] = 0.8 * params[key]
+        if not params.get("edge_length_fac") and not params.get("edge_length_abs"):
+            params["edge_length_fac"] = 0.8 * 0.05
+        return params
+
+    mesh = _with_retries(once, dict(params), shorter, "shorter edges", info)
     info["total_seconds"] = time.perf_counter() - t0
     return mesh, info
 

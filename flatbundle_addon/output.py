@@ -24,14 +24,25 @@ def _use_nodes(mat: bpy.types.Material) -> None:
         mat.use_nodes = True
 
 
+def _reused(name: str, marker: str) -> bpy.types.Material | None:
+    """The add-on's own material ``name`` (tagged ``marker``) if it exists already."""
+    mat = bpy.data.materials.get(name)
+    return mat if mat is not None and mat.get(marker) else None
+
+
+def _new_material(name: str, marker: str) -> bpy.types.Material:
+    mat = bpy.data.materials.new(name)
+    mat[marker] = True
+    _use_nodes(mat)
+    return mat
+
+
 def two_sided_material(name: str = "FlatBundle Two-Sided") -> bpy.types.Material:
     """A material whose front (orange) and back (blue) faces differ: Backfacing -> Mix Shader."""
-    mat = bpy.data.materials.get(name)
-    if mat is not None and mat.get("flatbundle_two_sided"):
+    mat = _reused(name, "flatbundle_two_sided")
+    if mat is not None:
         return mat
-    mat = bpy.data.materials.new(name)
-    mat["flatbundle_two_sided"] = True
-    _use_nodes(mat)
+    mat = _new_material(name, "flatbundle_two_sided")
     mat.use_backface_culling = False
     mat.diffuse_color = FRONT
     nt = mat.node_tree
@@ -59,12 +70,10 @@ def two_sided_material(name: str = "FlatBundle Two-Sided") -> bpy.types.Material
 def cut_material(name: str = "FlatBundle Cut") -> bpy.types.Material:
     """A semi-transparent green material for the harmonic cut (compared with the zero
     surface: it must not hide it). Alpha-blended in EEVEE, a glass-like mix in Cycles."""
-    mat = bpy.data.materials.get(name)
-    if mat is not None and mat.get("flatbundle_cut"):
+    mat = _reused(name, "flatbundle_cut")
+    if mat is not None:
         return mat
-    mat = bpy.data.materials.new(name)
-    mat["flatbundle_cut"] = True
-    _use_nodes(mat)
+    mat = _new_material(name, "flatbundle_cut")
     mat.diffuse_color = (*CUT[:3], 0.45)
     if hasattr(mat, "surface_render_method"):  # EEVEE Next (4.2+)
         mat.surface_render_method = "BLENDED"

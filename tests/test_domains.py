@@ -241,3 +241,23 @@ def test_icosphere_inradius_and_ball_container():
     assert R == pytest.approx(1.25 * 3**0.5) and np.allclose(c, 0)
     with pytest.raises(MeshError, match="outside its ball"):
         dm.container_ball([box], radius=1.01 * 3**0.5, subdivisions=1)
+
+
+def test_remeshing_retries_shrink_then_give_up():
+    """A pinched mesh is remeshed with a smaller size; after MESH_RETRIES the error says so."""
+    calls, info = [], {}
+
+    def once(size):
+        calls.append(size)
+        if len(calls) < 2:
+            raise MeshError("non-manifold edges 7: pinched")
+        return "mesh"
+
+    assert dm._with_retries(once, 1.0, lambda s: 0.8 * s, "smaller sizes", info) == "mesh"
+    assert calls == [1.0, 0.8] and info["retries"] == ["non-manifold edges 7"]
+
+    def never(size):
+        raise MeshError("too coarse: boundary components")
+
+    with pytest.raises(MeshError, match=f"after {dm.MESH_RETRIES} remeshing attempts"):
+        dm._with_retries(never, 1.0, lambda s: 0.8 * s, "smaller sizes", {})
