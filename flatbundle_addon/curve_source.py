@@ -41,6 +41,17 @@ def curve_problem(obj: bpy.types.Object, domain: str) -> str | None:
     return None
 
 
+def bevel_radius(obj: bpy.types.Object) -> float | None:
+    """The tube radius a round bevel gives in world space: the bevel depth times the object's
+    world scale |det M|^(1/3) (M the 3×3 part of ``matrix_world``), or None when the curve has
+    no round bevel (then the panel's Tube Radius applies). The panel shows this radius and the
+    run uses it."""
+    if not (obj.data.bevel_depth > 0 and obj.data.bevel_mode == "ROUND"):
+        return None
+    mw = np.array(obj.matrix_world, dtype=np.float64)
+    return float(obj.data.bevel_depth) * abs(float(np.linalg.det(mw[:3, :3]))) ** (1 / 3)
+
+
 def _evaluated_points(obj: bpy.types.Object) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (n,3) in object space and edges (m,2) of the curve's evaluated polylines:
     a temporary copy of the curve data without bevel, extrusion or fill is evaluated by the
@@ -103,10 +114,8 @@ def source_curves(obj: bpy.types.Object, domain: str, tube_fraction: float
     co, edges = _evaluated_points(obj)
     mw = np.array(obj.matrix_world, dtype=np.float64)
     curves = [c @ mw[:3, :3].T + mw[:3, 3] for c in split_cycles(co, edges)]
-    if obj.data.bevel_depth > 0 and obj.data.bevel_mode == "ROUND":
-        scale = abs(float(np.linalg.det(mw[:3, :3]))) ** (1 / 3)
-        radius = float(obj.data.bevel_depth) * scale
-    else:
+    radius = bevel_radius(obj)
+    if radius is None:
         radius = tube_fraction * float(np.linalg.norm(np.ptp(np.concatenate(curves), axis=0)))
     names = [obj.name] if len(curves) == 1 else [f"{obj.name}.{k + 1}"
                                                  for k in range(len(curves))]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bpy
 
+from .curve_source import bevel_radius
 from .ops import compute_problem, output_options, running_job, source_name, source_problem
 
 
@@ -35,12 +36,14 @@ def draw_settings(layout, settings, context) -> None:
                   else "Object: (none)", icon="CURVE_DATA" if curve else "MESH_DATA")
         col.prop(settings, "domain")
         if curve:
-            bevel = obj.data.bevel_depth > 0 and obj.data.bevel_mode == "ROUND"
+            radius = bevel_radius(obj)
             sub = col.column()
-            sub.enabled = not bevel
+            sub.enabled = radius is None
             sub.prop(settings, "tube_radius")
-            if bevel:
-                col.label(text=f"Tube radius: the bevel depth {obj.data.bevel_depth:.4g}")
+            if radius is not None:
+                depth = obj.data.bevel_depth
+                col.label(text=f"Tube radius {radius:.4g} (bevel depth {depth:.4g} × scale "
+                               f"{radius / depth:.4g})")
         col.prop(settings, "resolution")
         if settings.resolution == "custom":
             col.prop(settings, "edge_length")

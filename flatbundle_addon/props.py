@@ -109,7 +109,7 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
         name="Tube Radius", default=0.03, min=0.002, max=0.2, precision=3, step=0.1,
         description="Radius of the tube removed around an active curve object (a knot or "
                     "link), relative to the curve's bounding box diagonal; a curve with a "
-                    "round bevel uses its bevel depth instead")
+                    "round bevel uses its bevel depth times the object's scale instead")
     resolution: EnumProperty(
         name="Resolution", default="preview",
         description="Tetrahedral mesh resolution of the domain (finer is slower)",

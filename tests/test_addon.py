@@ -1208,11 +1208,12 @@ def test_bezier_trefoil_curve_gives_a_seifert_surface(blender):
     obj = trefoil_curve(bpy, bevel=0.4, points=12)
     obj.scale = (2.0, 2.0, 2.0)  # world radius 0.8 around a curve twice the preset's size
     obj.location = (3.0, 0.0, 0.0)
+    bpy.context.view_layer.update()  # matrix_world follows (as before any redraw in Blender)
     s = bpy.context.scene.flatbundle
     s.source, s.domain, s.resolution, s.k = "OBJECT", "BOX", "coarse", 4
     log = draw_panel(bpy)
     assert ("prop", "tube_radius") in log
-    assert any("bevel depth 0.4" in e[1] for e in log if e[0] == "label")
+    assert any("Tube radius 0.8 (bevel depth 0.4" in e[1] for e in log if e[0] == "label")
     with bpy.context.temp_override(**view3d_override(bpy)):
         before = scene_state(bpy)
         assert bpy.ops.flatbundle.analyze() == {"FINISHED"}
@@ -1261,6 +1262,28 @@ def test_a_curve_that_cannot_bound_says_why(blender, case, text):
             labels = [e[1] for e in draw_panel(bpy) if e[0] == "label"]
             assert any(text in t for t in labels)
         assert scene_state(bpy) == before
+
+
+def test_the_panel_shows_the_world_scaled_bevel_radius_the_run_uses(blender):
+    """A round bevel of depth 0.4 on a curve object scaled by 2 is a tube of radius 0.8: the
+    panel says 0.8 (not the raw depth) and the run's source uses 0.8; without a round bevel
+    the panel's Tube Radius fraction applies and is editable."""
+    from flatbundle.flatbundle_addon.curve_source import bevel_radius, source_curves
+
+    bpy = blender
+    obj = trefoil_curve(bpy, bevel=0.4)
+    obj.scale = (2.0, 2.0, 2.0)
+    bpy.context.view_layer.update()  # matrix_world follows the scale
+    s = bpy.context.scene.flatbundle
+    s.source, s.domain = "OBJECT", "BOX"
+    labels = [e[1] for e in draw_panel(bpy) if e[0] == "label"]
+    assert any(t.startswith("Tube radius 0.8 ") for t in labels), labels
+    assert bevel_radius(obj) == pytest.approx(0.8)
+    assert source_curves(obj, "BOX", 0.03)[1] == pytest.approx(0.8)
+    obj.data.bevel_mode = "PROFILE"  # not round: the fraction of the diagonal
+    assert bevel_radius(obj) is None
+    assert not any(t.startswith("Tube radius") for t in
+                   (e[1] for e in draw_panel(bpy) if e[0] == "label"))
 
 
 def test_several_splines_are_the_link_components(blender):
