@@ -28,6 +28,7 @@ from flatbundle.core.manifolds.dodecahedral import (
     dodecahedron_inradius,
     klein_to_poincare,
 )
+from flatbundle.core.mesh.trisurf import vertex_normals
 from flatbundle.core.stages.spectrum import compute_spectrum
 from flatbundle.core.stages.zeroset import zero_surface
 
@@ -46,10 +47,7 @@ def _splat(V: np.ndarray, F: np.ndarray, rgb, R: np.ndarray, size: int
     Lambert light plus a soft highlight."""
     Vr = V @ R.T
     tri = Vr[F]  # (f,3,3)
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted face normals
-    vn = np.zeros_like(Vr)
-    for k in range(3):  # the three corners of every triangle
-        np.add.at(vn, F[:, k], fn)
+    vn = vertex_normals(Vr, F)  # area-weighted
     vn /= np.linalg.norm(vn, axis=1, keepdims=True) + 1e-300
     light = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
     edge_px = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max() * 0.48 * size

@@ -27,6 +27,7 @@ from flatbundle.core.app.pipeline import Pipeline
 from flatbundle.core.app.plots import write_png
 from flatbundle.core.app.presets import build_preset_domain, load_preset
 from flatbundle.core.manifolds.platycosms import unroll_periodic
+from flatbundle.core.mesh.trisurf import vertex_normals
 from flatbundle.core.stages.curvature import surface_curvature
 from flatbundle.core.stages.zeroset import TOPOLOGY_KEYS
 
@@ -61,11 +62,9 @@ def render(parts: list[tuple[np.ndarray, np.ndarray, tuple[int, int, int]]], lin
     scale = 0.92 / max(hi[0] - lo[0], hi[1] - lo[1])
     mid = 0.5 * (lo + hi)
     for V, F, rgb in parts:
-        tri = (V @ R.T)[F]
-        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted normals
-        vn = np.zeros((len(V), 3))
-        for c in range(3):  # the three corners of every triangle
-            np.add.at(vn, F[:, c], fn)
+        Vr = V @ R.T
+        tri = Vr[F]
+        vn = vertex_normals(Vr, F)  # area-weighted
         edge_px = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max() * scale * size
         k = int(min(40, np.ceil(1.5 * edge_px) + 1))
         a, b = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")

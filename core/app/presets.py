@@ -44,6 +44,7 @@ import numpy as np
 
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
+from ..mesh.trisurf import vertex_normals
 from ..meshing import domains as dm
 from ..meshing import knots as kn
 from ..meshing.surfaces import voxel_surface
@@ -185,10 +186,7 @@ def noisy_tube_surface(curves: list[np.ndarray], radius: float, segments: int, n
     curves = kn.as_curves(curves)
     kn.check_tube_clearance(curves, radius * (1 + noise))
     V, F = kn.tube_surface(curves, radius, segments)
-    n = np.zeros_like(V)  # area-weighted vertex normals
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    for j in range(3):  # the 3 corners of every triangle, vectorized over triangles
-        np.add.at(n, F[:, j], fn)
+    n = vertex_normals(V, F)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     rng = np.random.default_rng(seed)
     return V + n * (noise * radius * rng.uniform(-1.0, 1.0, len(V)))[:, None], F

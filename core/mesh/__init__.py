@@ -4,7 +4,8 @@ The package face: :class:`TetMesh` (validated, oriented, with cached incidence),
 the local numbering tables and :func:`load_mesh` / :func:`save_mesh`. Submodules: ``tetmesh``,
 ``files``, ``quality`` (mesh_quality), ``domain`` (the Domain record), ``locate`` (point
 location), ``metric`` (Riemannian metrics in model coordinates), ``structured`` (grid meshes),
-``surface_io``. Nothing here imports from outside this package.
+``surface_io``, ``trisurf`` (triangle-surface normals and flat triangles). Nothing here
+imports from outside this package.
 """
 
 from .files import load_mesh, save_mesh

@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from ..mesh.trisurf import vertex_normals
+
 __all__ = ["cotan_laplacian", "mean_curvature_stats", "mixed_areas", "surface_curvature",
            "taubin_smooth", "vertex_mean_curvature"]
 
@@ -154,10 +156,7 @@ def _curvature(V: np.ndarray, F: np.ndarray, exclude_rings: int, rings: int, smo
         Hn = -Lx / (2.0 * A[:, None])
     H = np.linalg.norm(Hn, axis=1)
     if coherent:
-        fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-        vn = np.zeros((nv, 3))
-        for k in range(3):
-            np.add.at(vn, F[:, k], fn)
+        vn = vertex_normals(V, F)
         if rings:
             vn = M @ vn
         H = np.where(np.einsum("vd,vd->v", Hn, vn) < 0, -H, H)

@@ -1,0 +1,29 @@
+"""Geometry of triangle surfaces (V (n,3), F (f,3)) shared by the stages, meshing and scripts.
+
+For a triangle (a, b, c) the face vector is n_T = (b − a) × (c − a): normal to T by the
+right-hand rule of its vertex order, of length 2|T|. The area-weighted vertex normal is
+N_i = Σ_{T ∋ i} n_T (twice the area-weighted sum of unit face normals).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["face_vectors", "vertex_normals"]
+
+
+def face_vectors(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(f,3) face vectors n_T = (b − a) × (c − a): along the normal, of length 2|T|."""
+    return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(n,3) area-weighted vertex normals N_i = Σ_{T ∋ i} n_T, not normalized (zero at vertices
+    in no triangle). One unbuffered scatter-add over the 3f corners, corner 0 of every
+    triangle first, then corners 1 and 2 (the summation order of the former per-corner loops,
+    so the result is the same to the bit)."""
+    F = np.asarray(F, dtype=np.int64)
+    N = np.zeros((len(V), 3))
+    np.add.at(N, F.T.ravel(), np.tile(face_vectors(V, F), (3, 1)))
+    return N
+
