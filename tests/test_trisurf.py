@@ -34,3 +34,26 @@ def test_vertex_normals_sum_in_the_order_of_the_per_corner_loop():
     for k in range(3):
         np.add.at(ref, F[:, k], fn)
     assert np.array_equal(vertex_normals(V, F), ref)
+
+
+def test_flat_triangles_is_relative_to_the_bounding_box():
+    """A triangle with its third vertex on the segment of the other two is flat at any scale;
+    one whose twice-area is 1e-12 s² (above FLAT_AREA = 1e-14) is not; and the surface check
+    names the same triangle that the repair flips (one test serves both)."""
+    import pytest
+
+    from flatbundle.core.mesh.tetmesh import MeshError
+    from flatbundle.core.mesh.trisurf import flat_triangles
+    from flatbundle.core.meshing.surfaces import check_closed_surface
+
+    V = np.vstack([OCT_V, [[0.5, 0.5, 0.0], [0.5, 0.5, 1e-12]]])  # 6 on edge 0–2; 7 just off it
+    F = np.vstack([OCT_F, [[0, 2, 6], [0, 2, 7]]])
+    for s in (1e-6, 1.0, 1e6):
+        assert flat_triangles(s * V, F).tolist() == [8]
+    assert flat_triangles(OCT_V, OCT_F).size == 0
+    V2 = V.copy()
+    V2[6] = [0.5, 0.5, 1e-15]  # twice-area ~1.4e-15 < 1e-14 · 2²: flat too
+    assert flat_triangles(V2, F).tolist() == [8]
+    with pytest.raises(MeshError, match="1 faces of zero area") as e:
+        check_closed_surface(V[:7], np.vstack([OCT_F[1:], [[0, 2, 6], [0, 6, 4]]]))
+    assert e.value.detail == "triangle 7"

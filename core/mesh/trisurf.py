@@ -2,14 +2,18 @@
 
 For a triangle (a, b, c) the face vector is n_T = (b − a) × (c − a): normal to T by the
 right-hand rule of its vertex order, of length 2|T|. The area-weighted vertex normal is
-N_i = Σ_{T ∋ i} n_T (twice the area-weighted sum of unit face normals).
+N_i = Σ_{T ∋ i} n_T (twice the area-weighted sum of unit face normals). A triangle is *flat*
+(zero area) when |n_T| ≤ ``FLAT_AREA`` · s², s the largest side of the bounding box of V.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_vectors", "vertex_normals"]
+__all__ = ["FLAT_AREA", "face_vectors", "flat_triangles", "vertex_normals"]
+
+#: a triangle is flat when twice its area is at most this × (largest bounding-box side)²
+FLAT_AREA = 1e-14
 
 
 def face_vectors(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -27,3 +31,9 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     np.add.at(N, F.T.ravel(), np.tile(face_vectors(V, F), (3, 1)))
     return N
 
+
+def flat_triangles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Indices of the flat (zero-area) triangles: |n_T| ≤ FLAT_AREA · s² (module doc)."""
+    area2 = np.linalg.norm(face_vectors(V, F), axis=1)
+    scale = float(np.ptp(V, axis=0).max()) if len(V) else 1.0
+    return np.flatnonzero(area2 <= FLAT_AREA * (scale or 1.0) ** 2)

@@ -13,15 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: a triangle is flat when twice its area is at most this × (largest bounding-box side)²
-#: (the zero-area test of :func:`.surfaces.check_closed_surface`)
-FLAT_AREA = 1e-14
-
-
-def _flat(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
-    scale = float(np.ptp(V, axis=0).max()) or 1.0
-    return np.flatnonzero(area2 <= FLAT_AREA * scale**2)
+from ..mesh.trisurf import flat_triangles
 
 
 def flip_flat_triangles(V: np.ndarray, F: np.ndarray, rounds: int = 4
@@ -35,7 +27,7 @@ def flip_flat_triangles(V: np.ndarray, F: np.ndarray, rounds: int = 4
     F = np.array(F, dtype=np.int64)
     n, total = len(V), 0
     for _ in range(rounds):  # a few rounds of vectorized flips, not a loop over triangles
-        bad = _flat(V, F)
+        bad = flat_triangles(V, F)  # the zero-area test of check_closed_surface
         if len(bad) == 0:
             break
         P = V[F[bad]]

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..mesh.tetmesh import MeshError
+from ..mesh.trisurf import flat_triangles
 from . import knots as kn
 
 
@@ -132,10 +133,8 @@ def check_closed_surface(V: np.ndarray, F: np.ndarray, what: str = "surface") ->
         raise MeshError(f"{what}: triangle vertex index out of range")
     if not np.isfinite(V).all():
         raise MeshError(f"{what}: coordinates contain NaN or infinity")
-    area2 = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
-    scale = float(np.ptp(V, axis=0).max()) or 1.0
-    if (area2 <= 1e-14 * scale**2).any():
-        bad = np.flatnonzero(area2 <= 1e-14 * scale**2)
+    bad = flat_triangles(V, F)
+    if len(bad):
         raise MeshError(f"{what} has {len(bad)} faces of zero area (e.g. near "
                         f"{np.round(V[F[bad[0], 0]], 4).tolist()}); merge or delete them",
                         detail=f"triangle {int(bad[0])}")
