@@ -8,7 +8,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from flatbundle.core.stages.seam import orient_with_seam
-from flatbundle.core.stages.zeroset import _edge_pairs, _half_edges, surface_topology
+from flatbundle.core.stages.surftopo import _edge_pairs, _half_edges, surface_topology
 
 
 def _mismatch_edges(F):
@@ -163,3 +163,22 @@ def test_moebius_strip_seam_is_its_width():
     G = np.where(flip[:, None], F[:, ::-1], F)
     length = np.linalg.norm(V[G.ravel()[seam]] - V[G[:, [1, 2, 0]].ravel()[seam]], axis=1)
     assert len(seam) == 2 and length.sum() == pytest.approx(w, rel=0.02)
+
+
+def test_the_seam_and_the_topology_share_one_half_edge_structure(band, monkeypatch):
+    """zero_surface builds the welded triangles' half-edges once: the seam uses them and
+    topology() reuses them (of the triangles before the orientation flips, which change no
+    number), and what it reports equals the topology recomputed from the oriented triangles."""
+    from flatbundle.core.stages import surftopo
+    from flatbundle.core.stages.zeroset import zero_surface
+
+    calls = []
+    real = surftopo._half_edges
+    z = zero_surface(band.mesh, *band.section, order=band.order)
+    monkeypatch.setattr(surftopo, "_half_edges", lambda F: calls.append(len(F)) or real(F))
+    top = z.topology()
+    assert calls == []  # the seam's structure, kept on the surface
+    assert not top["orientable"] and top["seam_edges"] > 0
+    fresh = surface_topology(z.welded_triangles)  # builds its own
+    assert {k: top[k] for k in fresh} == fresh and calls == [len(z.welded_triangles)]
+    assert top == band.topology()

@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components, dijkstra
+from scipy.sparse.csgraph import breadth_first_order, dijkstra
+
+from .surftopo import TriangleEdges, _double_cover_labels, triangle_edges
 
 __all__ = ["orient_with_seam"]
 
@@ -147,21 +149,19 @@ def _component_seam(tri: np.ndarray, F: np.ndarray, e1: np.ndarray, t1: np.ndarr
     return np.flatnonzero((side[a] + side[b] + w) % 2 == 1), False
 
 
-def orient_with_seam(F: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+def orient_with_seam(F: np.ndarray, P: np.ndarray, edges: TriangleEdges | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, bool]:
     """``(flip, seam, shortest)`` for triangles F (f,3) with corner positions P (f,3,3):
     ``flip`` (f,) bool, the triangles to reverse so that every component is coherently oriented
     like its lowest triangle except across ``seam`` (k,) (ids of half-edges ``3 t + c``, one per
     seam edge), empty on orientable components; ``shortest``: every non-orientable component
-    got a shortest single-cycle seam (module doc)."""
-    from .zeroset import _double_cover_labels, _edge_pairs, _half_edges
-
+    got a shortest single-cycle seam (module doc). ``edges``: F's half-edge structure when the
+    caller has it (it keeps it for the topology)."""
     F = np.asarray(F, dtype=np.int64)
     f = len(F)
     if f == 0:
         return np.zeros(0, dtype=bool), np.zeros(0, dtype=np.int64), True
-    start, end, eid, cnt = _half_edges(F)
-    h1, h2 = _edge_pairs(eid, cnt)
-    lab = _double_cover_labels(f, h1, h2, start)
+    _, start, end, eid, cnt, h1, h2, lab, comp = triangle_edges(F) if edges is None else edges
     nonorientable = lab[:f] == lab[f:]  # both sheets of t in one cover component
     if not nonorientable.any():  # the usual case: no seam, the cover's sheets orient it
         _, first = np.unique(lab, return_index=True)
@@ -174,8 +174,6 @@ def orient_with_seam(F: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarr
     bh = np.flatnonzero(cnt[eid] == 1)
     bvert[start[bh]] = True
     bvert[end[bh]] = True
-    _, comp = connected_components(coo_matrix((np.ones(t1.size), (t1, t2)), shape=(f, f)),
-                                   directed=False)
     bad = np.unique(comp[nonorientable])
     cut = np.zeros(len(h1), dtype=bool)
     shortest = True

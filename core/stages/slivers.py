@@ -6,7 +6,7 @@ of area below ``tol`` × the mean area has its shortest edge collapsed (all such
 the classes of their graph become one vertex, placed at the lowest-index member, so every
 position is an original crossing and moves by at most the collapsed edge lengths); triangles
 with a repeated vertex disappear. The result is accepted only when χ, boundary loops,
-components, orientability and watertightness (:func:`.zeroset.surface_topology`) are those of
+components, orientability and watertightness (:func:`.surftopo.surface_topology`) are those of
 the input; otherwise the input is returned unchanged.
 """
 

@@ -42,15 +42,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
-from ..mesh.tetmesh import LOCAL_EDGES, TetMesh, components_per_group
+from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
 from .elements import P2_SUBTETS, node_positions, reference_nodes, shortest_diagonal
 from .fem import tet_dofs
 from .slivers import merge_slivers
+from .surftopo import (
+    TOPOLOGY_KEYS,
+    TriangleEdges,
+    surface_topology,
+    topology_and_boundary,
+    triangle_edges,
+)
 
-__all__ = ["ZeroSurface", "march_tets", "surface_topology", "zero_surface"]
+__all__ = ["TOPOLOGY_KEYS", "ZeroSurface", "march_tets", "surface_topology", "zero_surface"]
 
 
 # ---------------------------------------------------------------------- lookup tables
@@ -109,6 +114,9 @@ class ZeroSurface:
     seam_edges: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64),
                                    repr=False)
     seam_length: float = 0.0  #: Euclidean length (model coordinates) of the seam
+    #: half-edge structure of the welded triangles as marched (before the orientation flips),
+    #: built once for the seam and reused by :meth:`topology` (None: built there)
+    welded_edges: TriangleEdges | None = field(default=None, repr=False)
     _topology: dict | None = field(default=None, init=False, repr=False)
 
     @property
@@ -126,7 +134,7 @@ class ZeroSurface:
         max_weld_discrepancy, order. The mean curvature of the display surface is separate:
         :func:`.curvature.surface_curvature`."""
         if self._topology is None:
-            top, bedges = _surface_topology(self.welded_triangles)
+            top, bedges = topology_and_boundary(self.welded_triangles, self.welded_edges)
             top["area"] = self.area
             top["boundary_on_dM"] = self._boundary_on_dM(bedges)
             top.update(display_vertices=int(len(self.vertices)),
@@ -310,7 +318,8 @@ def march_tets(mesh: TetMesh, nodes: np.ndarray, v: np.ndarray, s: np.ndarray, X
     # coherent orientation of each component, across a shortest seam on non-orientable ones
     from .seam import orient_with_seam
 
-    flip, seam_h, _ = orient_with_seam(wtri, P)
+    edges = triangle_edges(wtri) if len(wtri) else None  # the seam's and the topology's
+    flip, seam_h, _ = orient_with_seam(wtri, P, edges)
     st, sc = seam_h // 3, seam_h % 3
     seam = np.stack([wtri[st, sc], wtri[st, (sc + 1) % 3]], 1)
     seam_len = float(np.linalg.norm(P[st, (sc + 1) % 3] - P[st, sc], axis=1).sum())
@@ -344,7 +353,7 @@ def march_tets(mesh: TetMesh, nodes: np.ndarray, v: np.ndarray, s: np.ndarray, X
                        dropped_degenerate_triangles=int((~good).sum()), mesh=mesh,
                        merged_sliver_triangles=int(good.sum() - kept.size),
                        display_index=kept, seam_edges=seam,
-                       seam_length=seam_len)
+                       seam_length=seam_len, welded_edges=edges)
 
 
 def _unique_rows_index(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -376,116 +385,3 @@ def _triangle_areas(P: np.ndarray, metric) -> np.ndarray:
         g22 = np.einsum("fi,fij,fj->f", e2, G, e2)
         out += np.sqrt(np.maximum(g11 * g22 - g12**2, 0.0))
     return out / 6.0
-
-
-# ---------------------------------------------------------------------- triangle topology
-def _half_edges(F: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Half-edges of triangles: start, end vertex, unique edge id of each, edge counts."""
-    start = F.ravel()
-    end = F[:, [1, 2, 0]].ravel()
-    lo, hi = np.minimum(start, end), np.maximum(start, end)
-    nv = int(F.max()) + 1 if F.size else 0
-    _, eid, cnt = np.unique(lo * np.int64(nv) + hi, return_inverse=True, return_counts=True)
-    return start, end, eid.ravel(), cnt
-
-
-def _edge_pairs(eid: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The two half-edges of every edge shared by exactly two triangles."""
-    order = np.argsort(eid, kind="stable")
-    first = np.searchsorted(eid[order], np.flatnonzero(cnt == 2))
-    return order[first], order[first + 1]
-
-
-def _double_cover_labels(f: int, h1: np.ndarray, h2: np.ndarray,
-                         start: np.ndarray) -> np.ndarray:
-    """Component labels of the orientation double cover, nodes t (+) and t + f (-): across an
-    edge traversed in opposite directions the sheets continue, in the same direction they swap."""
-    t1, t2 = h1 // 3, h2 // 3
-    same = start[h1] == start[h2]
-    a = np.concatenate([t1, t1 + f])
-    b = np.concatenate([np.where(same, t2 + f, t2), np.where(same, t2, t2 + f)])
-    _, lab = connected_components(coo_matrix((np.ones(a.size), (a, b)), shape=(2 * f, 2 * f)),
-                                  directed=False)
-    return lab
-
-
-#: the combinatorial type of a surface, as :func:`surface_topology` reports it (studies and
-#: rounds compare these; genus/crosscaps follow from them)
-TOPOLOGY_KEYS = ("euler_characteristic", "boundary_loops", "components", "orientable")
-
-
-def surface_topology(triangles: np.ndarray) -> dict[str, Any]:
-    """Topology of a triangle surface given by vertex ids (see :func:`_surface_topology`)."""
-    return _surface_topology(triangles)[0]
-
-
-def _surface_topology(triangles: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
-    """Topology of a triangle surface given combinatorially (vertex ids).
-
-    χ = V - E + F per connected component (through shared edges); boundary loops = connected
-    components of the boundary-edge graph; orientable iff the orientation double cover (triangle
-    × {±}, adjacent sheets swapped across edges traversed in the same direction) has twice as many
-    components; genus g = (2 - χ - b)/2 per orientable component, crosscaps k = 2 - χ - b per
-    non-orientable one; watertight = every edge in 1 or 2 triangles and every vertex star one fan.
-    """
-    F = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    f = len(F)
-    if f == 0:
-        return {"vertices": 0, "triangles": 0, "euler_characteristic": 0, "boundary_loops": 0,
-                "components": 0, "orientable": True, "genus": 0,
-                "watertight": True}, np.zeros((0, 2), dtype=np.int64)
-    used = np.unique(F)
-    nv = int(len(used))
-    start, end, eid, cnt = _half_edges(F)
-    ne = len(cnt)
-    h1, h2 = _edge_pairs(eid, cnt)
-    t1, t2 = h1 // 3, h2 // 3
-    # components through shared edges
-    _, comp = connected_components(coo_matrix((np.ones(t1.size), (t1, t2)), shape=(f, f)),
-                                   directed=False)
-    nc = int(comp.max() + 1)
-    # vertex / edge component (any incident triangle: they agree on a connected star)
-    vcomp = np.zeros(int(F.max()) + 1, dtype=np.int64)
-    vcomp[F.ravel()] = np.repeat(comp, 3)
-    ecomp = np.zeros(ne, dtype=np.int64)
-    ecomp[eid] = np.repeat(comp, 3)
-    chi_c = (np.bincount(vcomp[used], minlength=nc) - np.bincount(ecomp, minlength=nc)
-             + np.bincount(comp, minlength=nc))
-    # boundary loops
-    bh = np.flatnonzero(cnt[eid] == 1)
-    bedges = np.stack([start[bh], end[bh]], 1)
-    if bh.size:
-        bv, binv = np.unique(bedges, return_inverse=True)
-        binv = binv.reshape(-1, 2)
-        nl, llab = connected_components(
-            coo_matrix((np.ones(len(bh)), (binv[:, 0], binv[:, 1])), shape=(bv.size, bv.size)),
-            directed=False)
-        loop_comp = np.zeros(nl, dtype=np.int64)
-        loop_comp[llab[binv[:, 0]]] = comp[bh // 3]
-        b_c = np.bincount(loop_comp, minlength=nc)
-    else:
-        nl, b_c = 0, np.zeros(nc, dtype=np.int64)
-    # orientability per component via the double cover
-    same = start[h1] == start[h2]
-    lab2 = _double_cover_labels(f, h1, h2, start)
-    orient_c = np.ones(nc, dtype=bool)
-    orient_c[comp[lab2[:f] == lab2[f:]]] = False
-    # manifold vertices: the corners at a vertex form one fan through shared edges
-    c1s, c1e = h1, 3 * t1 + (h1 % 3 + 1) % 3
-    c2s, c2e = h2, 3 * t2 + (h2 % 3 + 1) % 3
-    la = np.concatenate([c1s, c1e])
-    lb = np.concatenate([np.where(same, c2s, c2e), np.where(same, c2e, c2s)])
-    fans = components_per_group(3 * f, la, lb, F.ravel(), int(F.max()) + 1)
-    watertight = bool(cnt.max() <= 2 and (fans[used] == 1).all())
-
-    chi = int(chi_c.sum())
-    out: dict[str, Any] = {
-        "vertices": nv, "triangles": int(f), "euler_characteristic": chi,
-        "boundary_loops": int(nl), "components": nc, "orientable": bool(orient_c.all()),
-        "watertight": watertight,
-    }
-    if orient_c.any():
-        out["genus"] = int(((2 - chi_c - b_c)[orient_c] // 2).sum())
-    if not orient_c.all():
-        out["crosscaps"] = int((2 - chi_c - b_c)[~orient_c].sum())
-    return out, bedges
