@@ -55,11 +55,33 @@ def test_gmsh_background_field_refines_where_it_is_small():
 
 
 @needs_gmsh
-def test_adaptive_hopf_link_is_stable_and_refined():
+def test_adaptive_hopf_link_is_stable_and_refined(monkeypatch):
     """Hopf link, flip around A: the spanning annulus (χ 0, 2 boundary loops, orientable, one
-    piece); the last two rounds agree and the last mesh is finer than the first."""
+    piece); the last two rounds agree and the last mesh is finer than the first. Each round
+    extracts its surface once (the caller of the solved pipeline gets the last one again, not
+    a new extraction) and computes the mesh's local size and nearest vertices once."""
+    from flatbundle.core.app import adaptive
+    from flatbundle.core.stages import zeroset
+
+    calls = {"surface": 0, "local_size": 0, "nearest": 0}
+
+    def counted(name, fn):
+        def wrapper(*a, **kw):
+            calls[name] += 1
+            return fn(*a, **kw)
+        return wrapper
+
+    monkeypatch.setattr(zeroset, "zero_surface", counted("surface", zeroset.zero_surface))
+    monkeypatch.setattr(adaptive, "local_size", counted("local_size", adaptive.local_size))
+    monkeypatch.setattr(adaptive, "nearest_vertices",
+                        counted("nearest", adaptive.nearest_vertices))
     src = adaptive_source("hopf-link", flip=["A"], k=4)
     rounds = src.domain.info["adaptive"]["adaptive_rounds"]
+    n = len(rounds)
+    # every round but the last remeshes: one local size and one nearest-vertex query each
+    assert calls == {"surface": n, "local_size": n - 1, "nearest": n - 1}
+    again = src.pipeline().surface(src.pipeline().resolve(flip=["A"]), 1, 4, 0)
+    assert calls["surface"] == n and again.topology()["euler_characteristic"] == 0
     assert src.domain.info["adaptive"]["adaptive_converged"]
     assert 2 <= len(rounds) <= 4
     assert stable(rounds[-1], rounds[-2])

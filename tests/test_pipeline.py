@@ -69,3 +69,36 @@ def test_throttled_progress_passes_stages_and_at_most_ten_fractions_a_second():
     assert out[:2] == [("meshing", 0.0), ("spectrum", 0.0)] and fracs[0] == 0.01
     assert 9 <= len(fracs) <= 11 and fracs == sorted(set(fracs))
     assert out[-2:] == [("surface", 0.0), ("done", 1.0)]
+
+
+def test_zero_sets_are_extracted_once_per_class_order_eigen_and_vector(ring, monkeypatch):
+    """Pipeline.surface extracts a zero surface once per (class, order, eigen index) while the
+    eigenvector is the same; another eigen index or order is another surface; the cached one
+    is read-only (callers share it) and equals a fresh extraction of the current vector; a
+    character's real section is cached the same way and dropped with the character."""
+    from flatbundle.core.stages import zeroset
+
+    calls = []
+    real = zeroset.zero_surface
+    monkeypatch.setattr(zeroset, "zero_surface",
+                        lambda *a, **kw: calls.append(kw.get("order")) or real(*a, **kw))
+    pipe = Pipeline(ring)
+    s1 = pipe.surface((1,), 1, 4, 0)
+    assert pipe.surface((1,), 1, 4, 0) is s1 and pipe.surface((1,), 1, 3, 0) is s1
+    assert calls == [1]
+    with pytest.raises(ValueError, match="read-only"):
+        s1.vertices[0, 0] = 7.0
+    s2 = pipe.surface((1,), 1, 4, 1)
+    s3 = pipe.surface((1,), 2, 4, 0)
+    assert calls == [1, 1, 2] and s2 is not s1 and s3 is not s1
+    vec = pipe.spectrum((1,), 1, 4).eigenvectors[:, 0]
+    fresh = real(pipe.mesh, vec, pipe.bundle((1,)).psi(1), order=1)
+    assert np.array_equal(s1.vertices, fresh.vertices) and s1.topology() == fresh.topology()
+    # a new vector under the same key (as a larger k may give) is extracted again
+    pipe._zero_sets[((1,), 1, 0)] = (vec + 1.0, s1)
+    assert pipe.surface((1,), 1, 4, 0) is not s1 and calls == [1, 1, 2, 1]
+    c = pipe.character_section([0.5], None, 1, 4, 0)
+    assert pipe.character_section([0.5], None, 1, 4, 0).surface is c.surface
+    assert len(calls) == 5
+    pipe.forget_character([0.5])
+    assert not any(key[0][0] == "character" for key in pipe._zero_sets)

@@ -71,18 +71,18 @@ class SolvedSource(Source):
 
 
 def size_field(mesh: Any, surface_points: np.ndarray, curves: list[np.ndarray],
-               radius: float, refine: float = REFINE, grading: float = GRADING
-               ) -> np.ndarray:
+               radius: float, refine: float = REFINE, grading: float = GRADING,
+               h_cur: np.ndarray | None = None) -> np.ndarray:
     """h(x) = min(h_cur(x), refine · h_cur(x) + grading · max(d(x) − h_cur(x), 0)) with
     d = min(d_Σ, d_T), at the mesh's vertices (module doc): d_Σ by a KD-tree on
     ``surface_points``, d_T = distance to the core ``curves`` (densely resampled) minus
-    ``radius``, clamped at 0."""
+    ``radius``, clamped at 0. ``h_cur``: the mesh's :func:`local_size` when known."""
     from scipy.spatial import cKDTree
 
     from ..meshing.knots import curve_length, resample_closed
 
     P = np.asarray(mesh.points, float)
-    h = local_size(mesh)
+    h = local_size(mesh) if h_cur is None else h_cur
     d = np.full(len(P), np.inf)
     if len(surface_points):
         d = cKDTree(np.asarray(surface_points, float)).query(P)[0]
@@ -127,12 +127,19 @@ def local_size(mesh: Any) -> np.ndarray:
     return np.bincount(E.ravel(), weights=np.repeat(ell, 2), minlength=n) / np.maximum(cnt, 1)
 
 
-def surface_size(mesh: Any, samples: np.ndarray, sizes: np.ndarray | None = None) -> float:
-    """The median of ``sizes`` (default :func:`local_size`) at the mesh vertices nearest to
-    ``samples`` (the size on the zero surface)."""
+def nearest_vertices(mesh: Any, samples: np.ndarray) -> np.ndarray:
+    """The mesh vertex nearest to each of ``samples`` (a KD-tree on the mesh points)."""
     from scipy.spatial import cKDTree
 
-    idx = cKDTree(mesh.points).query(samples)[1]
+    return cKDTree(mesh.points).query(samples)[1]
+
+
+def surface_size(mesh: Any, samples: np.ndarray, sizes: np.ndarray | None = None,
+                 nearest: np.ndarray | None = None) -> float:
+    """The median of ``sizes`` (default :func:`local_size`) at the mesh vertices nearest to
+    ``samples`` (the size on the zero surface); ``nearest``: those vertices when known
+    (:func:`nearest_vertices`)."""
+    idx = nearest_vertices(mesh, samples) if nearest is None else nearest
     return float(np.median((local_size(mesh) if sizes is None else sizes)[idx]))
 
 
@@ -209,9 +216,12 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
         spec = pipe.spectrum(h, order, k)
         surf = pipe.surface(h, order, k, eigen)
         samples = surface_samples(surf)
+        d = src.domain
+        h_cur = near = None  # this mesh's local size and the vertices nearest to Σ
         if r == 0:  # the uniform start: its nominal size and its size on the surface
-            h_far = float(src.domain.info.get("gmsh_size", np.nan))
-            h_near = surface_size(src.domain.mesh, samples)
+            h_far = float(d.info.get("gmsh_size", np.nan))
+            h_cur, near = local_size(d.mesh), nearest_vertices(d.mesh, samples)
+            h_near = surface_size(d.mesh, samples, h_cur, near)
         crit = critical_points(pipe.mesh, spec.eigenvectors[:, eigen], pipe.bundle(h).psi(order))
         rows.append(_round_row(r + 1, src, surf, spec, eigen, h_near, h_far,
                                time.perf_counter() - t0, len(crit)))
@@ -220,9 +230,9 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
             break
         if r + 1 == max_rounds:
             break
-        d = src.domain
-        sizes = size_field(d.mesh, samples, list(d.curves), float(d.tube_radius))
-        h_near = surface_size(d.mesh, samples, sizes)
+        sizes = size_field(d.mesh, samples, list(d.curves), float(d.tube_radius),
+                           h_cur=h_cur)
+        h_near = surface_size(d.mesh, samples, sizes, near)
         field = (d.mesh.points, d.mesh.tets, sizes)
     d = src.domain
     rep: dict[str, Any] = {"adaptive_rounds": rows, "adaptive_converged": converged}

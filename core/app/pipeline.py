@@ -8,7 +8,9 @@ Blender panel. Then stage 2–3 (ω and ψ), stage 4 (spectrum) and stage 5 (zer
 
 What a change of settings does not invalidate is kept: the topology and basis survive a new
 class, the assembled pencil and its factorization survive a larger k or a new eigen index
-(one :class:`..stages.spectrum.SpectralProblem` per (class, order)).
+(one :class:`..stages.spectrum.SpectralProblem` per (class, order)), and a zero set is
+extracted once per (class or character, order, eigen index) while the eigenvector it comes
+from is the same (:meth:`Pipeline.surface`).
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ MULTIPLICITY_RTOL = 1e-6
 #: characters whose bundle and spectral problems a Pipeline keeps (a slider in the add-on
 #: asks for a new one at every position; the least recently used are dropped)
 MAX_CHARACTERS = 4
+#: zero sets (surfaces, nodal curves) a Pipeline keeps, the least recently made dropped first
+MAX_SURFACES = 8
 
 
 @dataclass
@@ -126,6 +130,7 @@ class Pipeline:
         self.default_flip = default_flip
         self._bundles: dict[Class, Bundle] = {}
         self._problems: dict[tuple, Any] = {}
+        self._zero_sets: dict[tuple, tuple[np.ndarray, Any]] = {}
         self.timings: dict[str, float] = {}
 
     # ------------------------------------------------------------------ helpers
@@ -140,6 +145,21 @@ class Pipeline:
         out = fn()
         self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t0
         return out
+
+    def _zero_set(self, key: tuple, vec: np.ndarray, make: Callable[[], Any]) -> Any:
+        """``make()`` (a zero set of eigenvector ``vec``) once per ``key`` = (class or
+        character key, order, eigen index): reused while the spectrum still gives this very
+        vector (a larger k solves again, and may return another basis of a degenerate
+        eigenspace). The zero set depends on nothing else (the mesh and ψ are fixed by the
+        key). Its arrays are made read-only: callers share one object and must not modify
+        it (copy first)."""
+        hit = self._zero_sets.pop(key, None)
+        if hit is None or not np.array_equal(hit[0], vec):
+            hit = (np.array(vec), _read_only(make()))
+        self._zero_sets[key] = hit  # (re)inserted last: the most recently used
+        for old in list(self._zero_sets)[: max(0, len(self._zero_sets) - MAX_SURFACES)]:
+            del self._zero_sets[old]
+        return hit[1]
 
     # ------------------------------------------------------------------ stage 1
     @cached_property
@@ -321,6 +341,8 @@ class Pipeline:
         self._bundles.pop(key, None)
         for pk in [pk for pk in self._problems if pk[:3] == key]:
             del self._problems[pk]
+        for zk in [zk for zk in self._zero_sets if zk[0] == key]:
+            del self._zero_sets[zk]
 
     def _evict_characters(self, keep: int) -> None:
         """Drop the least recently made characters beyond ``keep`` (dicts keep insertion
@@ -351,16 +373,20 @@ class Pipeline:
         vec = np.asarray(spec.eigenvectors[:, eigen])
         tol = MULTIPLICITY_RTOL * max(abs(float(lam[eigen])), abs(float(spec.shift)) / 0.01)
         mult = int(np.count_nonzero(np.abs(lam - lam[eigen]) <= tol))
+        key = (self._character_key(free, torsion), int(order), int(eigen))
         if b.real:
-            zs = self._timed("surface", lambda: zero_surface(self.mesh, vec, b.psi(order),
-                                                             order=order))
+            zs = self._zero_set(key, vec, lambda: self._timed("surface", lambda: zero_surface(
+                self.mesh, vec, b.psi(order), order=order)))
             return CharacterSection(spec, b, eigen, vec, mult, surface=zs)
-        nc = self._timed("nodal", lambda: nodal_curves(self.mesh, vec, b.psi(order), order))
+        nc = self._zero_set(key, vec, lambda: self._timed("nodal", lambda: nodal_curves(
+            self.mesh, vec, b.psi(order), order)))
         return CharacterSection(spec, b, eigen, vec, mult, curves=nc)
 
     # ------------------------------------------------------------------ stage 5
     def surface(self, h: Class, order: int = 1, k: int = 10, eigen: int = 0) -> Any:
-        """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations."""
+        """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations
+        (extracted once per class, order and eigen index while the eigenvector is the same;
+        shared and read-only: see :meth:`_zero_set`)."""
         from ..stages.zeroset import zero_surface
 
         h = tuple(int(x) for x in h)
@@ -381,8 +407,8 @@ class Pipeline:
                 "piece) and has no zero set: choose a nontrivial class (--flip / --holonomy) "
                 "or a higher --eigen")
         vec = np.asarray(spec.eigenvectors[:, eigen])
-        return self._timed("surface", lambda: zero_surface(self.mesh, vec, b.psi(order),
-                                                           order=order))
+        return self._zero_set((h, int(order), int(eigen)), vec, lambda: self._timed(
+            "surface", lambda: zero_surface(self.mesh, vec, b.psi(order), order=order)))
 
     def cut(self, h: Class, phi: float = 0.5) -> tuple[Any, Any]:
         """The harmonic cut {u ≡ φ mod 1} of the class h (§10.3): (surface, potential).
@@ -419,6 +445,14 @@ class Pipeline:
         return PipelineResult(mesh=self.mesh, topology=self.topology, basis=self.basis,
                               holonomy=h, bundle=self.bundle(h), spectrum=spec, eigen=eigen,
                               surface=surf, timings=dict(self.timings))
+
+
+def _read_only(obj: Any) -> Any:
+    """``obj`` with its array attributes made read-only (a cached zero set is shared)."""
+    for value in vars(obj).values():
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+    return obj
 
 
 def run_pipeline(mesh: TetMesh | Domain, holonomy: list[int] | None = None, order: int = 1,
