@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -106,3 +107,57 @@ def test_slepc_zero_surface_topology(tmp_path):
         assert out[key] == want[key], key
     assert ply.exists() and ply.read_bytes().startswith(b"ply")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["zero.ply"]  # no stray temp files
+
+
+def mpi_run(n: int, *args: str, timeout: float = 90) -> subprocess.CompletedProcess:
+    """Run ``args`` (after the python) on n ranks; a hang fails the test at ``timeout``."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OMPI_ALLOW_RUN_AS_ROOT": "1",
+           "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1", "OMPI_MCA_rmaps_base_oversubscribe": "1",
+           "OMPI_MCA_mpi_yield_when_idle": "1"}
+    return subprocess.run([MPIRUN, "-n", str(n), str(MPI_PYTHON), *args], capture_output=True,
+                          text=True, env=env, timeout=timeout, cwd=ROOT)
+
+
+def test_an_error_on_rank_0_alone_stops_every_rank():
+    """Rank 0 alone checks the output paths: a bad --plot fails there while rank 1 goes on
+    into the collective assembly. The job must end (it used to wait for ever) with rank 0's
+    one-line error and a non-zero code."""
+    t0 = time.monotonic()
+    res = mpi_run(2, "-m", "flatbundle.core", "spectrum", str(FIX / "trefoil.npz"), "--solver",
+                  "slepc", "--k", "4", "--plot", "spectrum.txt")
+    assert res.returncode != 0 and time.monotonic() - t0 < 60
+    assert "flatbundle: error: --plot must end in .png, not '.txt'" in res.stderr
+    assert "stopping all ranks" in res.stderr and res.stdout.strip() == ""
+
+
+WORKER_FAILS = """
+import argparse, sys
+from mpi4py import MPI
+from flatbundle.core.app import mpi_ranks
+mpi_ranks.AGREE_SECONDS = 2.0
+def fail(args):
+    raise OSError("no space left on this rank")
+def root():
+    if sys.argv[1] == "collective":
+        MPI.COMM_WORLD.barrier()  # a collective the failed rank never joins
+    print("root done", flush=True)
+    return 0
+args = argparse.Namespace(command="spectrum", func=fail)
+sys.exit(mpi_ranks.on_ranks(args, root, (OSError,)))
+"""
+
+
+@pytest.mark.parametrize("where", ["collective", "finished"])
+def test_an_error_on_a_worker_alone_is_said_and_never_hangs(tmp_path, where):
+    """Rank 1 fails: while rank 0 waits in a collective the job is aborted with rank 1's error;
+    when rank 0 had finished, both exit with code 2 and rank 1 says why (rank 0 cannot)."""
+    script = tmp_path / "worker_fails.py"
+    script.write_text(WORKER_FAILS)
+    res = mpi_run(2, str(script), where, timeout=60)
+    assert "flatbundle: error on MPI rank 1: no space left on this rank" in res.stderr
+    if where == "collective":
+        assert res.returncode != 0 and "stopping all ranks" in res.stderr
+        assert "root done" not in res.stdout
+    else:
+        assert res.returncode == 2 and "root done" in res.stdout
+        assert "stopping all ranks" not in res.stderr

@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from ..mesh.tetmesh import MeshError
-from .mpi_ranks import quiet_rank, run_worker
+from ..progress import Cancelled
+from .mpi_ranks import on_ranks
 from .report import emit, spectrum_report, topology_summary
 from .sources import UsageError, open_source
 
@@ -131,7 +132,7 @@ def stage_timings(pipe: Any, load_seconds: float) -> dict:
 
 
 def cmd_spectrum(args: argparse.Namespace) -> dict:
-    _check_out(args.plot, (".png",))
+    _check_out(args.plot, (".png",), "--plot")
     t0 = time.perf_counter()
     src = _open(args, args.mesh)
     t_load = time.perf_counter() - t0
@@ -450,15 +451,18 @@ def _positive(text: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..progress import Cancelled
-
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # usage errors (one line, code 2) and --help (code 0)
         return int(exc.code or 0)
-    if str(getattr(args, "solver", "")).startswith("slepc") and quiet_rank():
-        return run_worker(args, (MeshError, UsageError, ValueError, OSError, RuntimeError,
-                                 MemoryError))
+    if str(getattr(args, "solver", "")).startswith("slepc"):  # maybe one of several MPI ranks
+        return on_ranks(args, lambda: _serve(args), (MeshError, UsageError, ValueError, OSError,
+                                                     RuntimeError, MemoryError))
+    return _serve(args)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    """Run the parsed command: print its result, or one error line (exit 2)."""
     try:
         out = args.func(args)
         if out:
