@@ -39,7 +39,7 @@ from ..stages.spectrum import CLUSTER_RTOL, Spectrum, _Timer, checked_k, cluster
 from .partition import partition
 from .petsc_env import import_slepc
 
-__all__ = ["SLEPC_SOLVERS", "SlepcProblem", "mpi_rank"]
+__all__ = ["SLEPC_SOLVERS", "SlepcProblem"]
 
 #: ``--solver`` names of this backend
 SLEPC_SOLVERS = ("slepc", "slepc-iterative")
@@ -47,15 +47,6 @@ _SEED = 20240917
 _TOL = {"slepc": 1e-10, "slepc-iterative": 1e-9}
 #: tolerance of the completeness check (it only decides whether a copy is missing)
 _CHECK_TOL = 1e-6
-
-
-def mpi_rank() -> int:
-    """This process's rank in COMM_WORLD (0 without MPI or without mpi4py)."""
-    try:
-        from mpi4py import MPI
-    except ImportError:
-        return 0
-    return MPI.COMM_WORLD.Get_rank()
 
 
 def _real_form(E: np.ndarray) -> np.ndarray:
