@@ -52,6 +52,14 @@ MESHERS = ("auto", "gmsh", "tetwild")
 GMSH_SIZE_RATIO = 1.0
 #: gmsh tubes: ring spacing along the curve = this × the circumferential edge 2πr/segments
 GMSH_RING_RATIO = 1.5
+#: gmsh tubes: the ring edge 2πr/m is kept at least this × the level's edge length h (fewer
+#: points per ring for a tube thin next to h, :func:`tube_segments`), so the resolution knob
+#: sets the tets along a tube as in the interior: a level means the same for a thin tube (a
+#: curve object's bevel) as for a preset's. 0.25 leaves the trefoil family's 12 segments at
+#: preview and finer; a 0.2-radius Blender trefoil at preview gets 6 (27k tets, not 77k).
+TUBE_EDGE_RATIO = 0.25
+#: ... but never fewer than this many points per ring (a hexagonal cross-section)
+TUBE_MIN_SEGMENTS = 6
 #: gmsh 3D algorithm and optimizer (HXT aborts the process on some trefoil inputs: not used)
 GMSH_OPTIONS = {"algorithm": "delaunay", "optimize": "netgen"}
 #: gmsh options for a user's clean surface (solid, or obstacle in a box or a ball): gmsh's own
@@ -206,16 +214,28 @@ def _with_retries(once, state, smaller, what: str, info: dict):
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def tube_segments(radius: float, segments: int, size: float | None) -> int:
+    """Points per ring of a gmsh tube at target edge length ``size``: ``segments`` (the
+    preset's or the caller's), fewer when that would make the ring edge 2πr/m shorter than
+    ``TUBE_EDGE_RATIO`` × ``size``, but not fewer than ``TUBE_MIN_SEGMENTS``:
+    m = clamp(⌊2πr / (TUBE_EDGE_RATIO·size)⌋, TUBE_MIN_SEGMENTS, segments)."""
+    if size is None:
+        return int(segments)
+    fit = int(np.floor(2 * np.pi * radius / (TUBE_EDGE_RATIO * size)))
+    return int(min(segments, max(TUBE_MIN_SEGMENTS, fit)))
+
+
 def gmsh_tube(curve: np.ndarray, radius: float, segments: int,
               size: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """A tube for gmsh: the curve resampled with rings ``GMSH_RING_RATIO`` × 2πr/segments
-    apart (but not farther than ``size``), ``segments`` points per ring."""
+    """A tube for gmsh: m = :func:`tube_segments` points per ring, the curve resampled with
+    rings ``GMSH_RING_RATIO`` × 2πr/m apart (but not farther than ``size``)."""
     if size is None:
         return kn.tube_surface(curve, radius, segments)
-    ring = min(GMSH_RING_RATIO * 2 * np.pi * radius / segments, max(size, 2 * np.pi * radius
-                                                                     / segments))
-    n = max(3 * segments // 2, int(np.ceil(kn.curve_length(curve) / ring)))
-    return kn.tube_surface(kn.resample_closed(curve, n), radius, segments)
+    m = tube_segments(radius, segments, size)
+    edge = 2 * np.pi * radius / m
+    ring = min(GMSH_RING_RATIO * edge, max(size, edge))
+    n = max(3 * m // 2, int(np.ceil(kn.curve_length(curve) / ring)))
+    return kn.tube_surface(kn.resample_closed(curve, n), radius, m)
 
 
 # ---------------------------------------------------------------------- validation
