@@ -138,13 +138,16 @@ def test_two_flip_class_is_close_to_the_product_of_the_one_flip_classes():
 
 @needs_gmsh
 def test_adaptive_stops_at_max_rounds_and_says_when_the_surface_did_not_settle():
-    """Hopf link, flip around A and B: the surface is near the crossing union Σ_A ∪ Σ_B; its χ
-    changes between the coarse mesh and the first refinement (−1 → 0 on this machine's gmsh),
-    so two rounds do not settle it and the report says so."""
-    src = adaptive_source("hopf-link", flip=["A", "B"], k=4, max_rounds=2)
+    """Hopf link, flip around A and B: the surface is near the crossing union Σ_A ∪ Σ_B, whose
+    χ depends on the mesh (it changed between the coarse mesh and the first refinement, −1 → 0,
+    while the tubes had 12 points per ring at coarse; 0, 0 with the level's 9). With no area
+    tolerance two rounds on different meshes never agree: the loop stops at max_rounds, the
+    report says the surface did not settle and lists the rounds' χ."""
+    src = adaptive_source("hopf-link", flip=["A", "B"], k=4, max_rounds=2, area_rtol=0.0)
     rep = src.domain.info["adaptive"]
     assert len(rep["adaptive_rounds"]) == 2
     a, b = rep["adaptive_rounds"]
-    assert (a["euler_characteristic"], b["euler_characteristic"]) == (-1, 0)
-    assert not rep["adaptive_converged"] and not stable(b, a)
-    assert "did not settle in 2 rounds (χ -1, 0)" in rep["adaptive_note"]
+    assert b["tets"] != a["tets"] and a["area"] != b["area"]
+    assert not rep["adaptive_converged"] and not stable(b, a, 0.0)
+    chis = f"χ {a['euler_characteristic']}, {b['euler_characteristic']}"
+    assert f"did not settle in 2 rounds ({chis})" in rep["adaptive_note"]

@@ -27,8 +27,9 @@ def cache(tmp_path_factory):
 
 
 def _exact_box_minus_tubes(d: Domain) -> float:
-    """Box volume minus the Pappus volume of the polygonal tubes (independent of the mesh)."""
-    seg = 12
+    """Box volume minus the Pappus volume of the polygonal tubes (independent of the mesh),
+    with the points per ring the level gives them (:func:`dm.tube_segments`)."""
+    seg = dm.tube_segments(d.tube_radius, 12, d.info["gmsh_size"])
     return float(np.prod(d.box[1] - d.box[0])) - kn.tube_volume_exact(d.curves, d.tube_radius,
                                                                         seg)
 
@@ -51,6 +52,27 @@ def test_trefoil_complement_via_gmsh(trefoil):
     assert t.h1_rank == 1 and tuple(t.h1_torsion) == ()
     q = mesh_quality(d.mesh)
     assert q["min_dihedral_deg"] > 5  # the Netgen optimizer removes slivers
+
+
+def test_tube_sampling_follows_the_level_edge_length():
+    """A gmsh tube has m = clamp(⌊2πr / (TUBE_EDGE_RATIO·h)⌋, TUBE_MIN_SEGMENTS, segments)
+    points per ring, rings GMSH_RING_RATIO × 2πr/m apart: the trefoil family (r = 0.4) keeps
+    12 at preview (h ≈ 0.79), a 0.2 tube (a Blender curve's bevel) gets 6 there; the tube is
+    the polygonal one of that m (Pappus volume)."""
+    assert dm.tube_segments(0.4, 12, 0.788) == 12
+    assert dm.tube_segments(0.2, 12, 0.749) == 6
+    assert dm.tube_segments(0.2, 12, 0.4) == 12  # finer levels: the requested 12
+    assert dm.tube_segments(0.01, 12, 1.0) == dm.TUBE_MIN_SEGMENTS
+    assert dm.tube_segments(0.2, 4, 10.0) == 4 and dm.tube_segments(0.2, 12, None) == 12
+    for r, h in ((0.2, 0.749), (0.3, 0.9), (0.2, 0.3)):
+        m = dm.tube_segments(r, 12, h)
+        assert m == 12 or 2 * np.pi * r / m >= dm.TUBE_EDGE_RATIO * h
+        assert m in (dm.TUBE_MIN_SEGMENTS, 12) or 2 * np.pi * r / (m + 1) < dm.TUBE_EDGE_RATIO * h
+    c = cv.trefoil(2.5)[0]
+    V, F = dm.gmsh_tube(c, 0.2, 12, 0.749)
+    rings = int(np.ceil(kn.curve_length(c) / (dm.GMSH_RING_RATIO * 2 * np.pi * 0.2 / 6)))
+    assert V.shape == (6 * rings, 3) and len(F) == 2 * 6 * rings
+    assert np.isclose(kn.enclosed_volume(V, F), kn.tube_volume_exact([c], 0.2, 6), rtol=0.01)
 
 
 def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):

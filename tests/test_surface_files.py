@@ -157,6 +157,31 @@ def test_a_surface_much_finer_than_the_resolution_is_remeshed():
 
 
 @needs_gmsh
+def test_a_surface_finer_than_a_third_of_the_edge_is_remeshed_coarser():
+    """REMESH_BELOW: a sphere (1280 triangles, median edge m) at an edge length h = m / 0.3 is
+    remeshed, to fewer triangles, the same volume (REMESH_VOLUME_RTOL) and a sphere (χ = 2);
+    at h = m / 0.4 it is kept as it is (remeshing at h leaves a median edge near 0.38 h)."""
+    from flatbundle.core.meshing.knots import enclosed_volume
+    from flatbundle.core.meshing.surfaces import sphere_surface
+    from flatbundle.core.meshing.user_surfaces import (
+        REMESH_BELOW,
+        REMESH_VOLUME_RTOL,
+        maybe_remesh,
+    )
+
+    V, F = sphere_surface([0, 0, 0], 1.0, 3)
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    m = float(np.median(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)))
+    assert 0.3 < REMESH_BELOW < 0.4
+    info: dict = {}
+    V2, F2 = maybe_remesh(V, F, {"edge_length_abs": m / 0.3}, "sphere", info)
+    assert info["surface_remeshed"] and info["remesh_reason"] == "finer than the resolution"
+    assert len(F2) < 0.6 * len(F) and _euler(F2, len(V2)) == 2
+    assert abs(abs(enclosed_volume(V2, F2)) / abs(enclosed_volume(V, F)) - 1) < REMESH_VOLUME_RTOL
+    assert maybe_remesh(V, F, {"edge_length_abs": m / 0.4}, "sphere", {})[1] is F
+
+
+@needs_gmsh
 def test_remesh_surface_keeps_volume_and_topology_in_capped_patches():
     """The remeshing, with gmsh's parametrization patches capped (REPARAM_MIN_TRIANGLES: the
     speed of classifySurfaces, issue 10), keeps a surface's topology and volume: a fine torus
@@ -264,17 +289,19 @@ def test_skinny_triangles_are_remeshed_before_gmsh():
 
 
 @needs_gmsh
-def test_the_sliver_gate_asks_netgen_for_the_text():
-    """gmsh's own optimizer leaves a sliver (~2°) in the Blender text's box at coarse; the
-    gate (SLIVER_DEGREES) makes the mesh again with Netgen's optimizer, which passes, and the
-    reason says so; the independent quality measure agrees."""
+def test_a_remeshed_surface_is_meshed_with_netgen_at_once():
+    """gmsh's own optimizer leaves a sliver (~2°) in the Blender text's box at coarse, as on
+    every remeshed surface measured: the text (remeshed for its skinny triangles) is meshed
+    with Netgen's optimizer at once, without a first mesh to throw away, and passes the gate
+    (SLIVER_DEGREES); the reason says so; the independent quality measure agrees."""
     from flatbundle.core.mesh.quality import mesh_quality
     from flatbundle.core.meshing.user_surfaces import SLIVER_DEGREES
 
     V, F = read_surface_file(S / "flat-text.obj")
     d = surface_domain(V, F, "box", resolution="coarse")
-    assert d.info["mesher"] == "gmsh" and "Netgen-optimized" in d.info["mesher_reason"]
-    assert d.info["sliver_retry"].startswith("min dihedral")
+    assert d.info["mesher"] == "gmsh" and d.info["surface_remeshed"]
+    assert d.info["mesher_reason"].endswith("remeshed surface, Netgen-optimized")
+    assert d.info["gmsh_optimize"] == "netgen" and "sliver_retry" not in d.info
     assert mesh_quality(d.mesh)["min_dihedral_deg"] >= SLIVER_DEGREES
     assert d.info["gmsh_min_dihedral_deg"] >= SLIVER_DEGREES
     assert d.mesh.n_boundary_components == 5  # the box and the four letters
@@ -297,3 +324,7 @@ def test_slivers_gmsh_cannot_fix_fall_back_to_tetwild(monkeypatch):
     assert d.info["mesher_reason"].endswith("Netgen's optimizer): fTetWild")
     g = surface_domain(V, F, "solid", resolution="coarse", mesher="gmsh")
     assert g.info["mesher"] == "gmsh" and "sliver_retry" in g.info
+    # a mesh made with Netgen's optimizer already (a remeshed surface) is not made again
+    with pytest.raises(user_surfaces.Slivers, match="with Netgen's optimizer"):
+        user_surfaces.sliver_gate(g, None, "auto")
+    assert user_surfaces.sliver_gate(g, None, "gmsh") == (g, None)

@@ -32,12 +32,18 @@ from .repair import flip_flat_triangles
 from .surfaces import _check_input_surface, check_self_intersection, surface_components
 
 DOMAINS = ("solid", "box", "ball")
-#: a clean surface whose median edge is shorter than this × the resolution's edge length is
+#: a clean surface whose median edge is shorter than this × the resolution's edge length h is
 #: remeshed by gmsh first (:func:`.gmsh_bridge.remesh_surface`), so that the resolution knob
-#: means the same for a 1k- and a 100k-triangle model; coarser surfaces are subdivided.
-REMESH_BELOW = 0.25
-#: the remeshed surface must enclose the input's volume within this fraction
-REMESH_VOLUME_RTOL = 0.02
+#: means the same for a 1k- and a 100k-triangle model; coarser surfaces are subdivided. gmsh's
+#: remeshing at h itself leaves a median edge of about 0.38 h (on the genus-4 model), so below
+#: 0.35 h remeshing makes the surface coarser: the 8k-triangle genus-4 model (0.27 h) at preview
+#: becomes 4.5k triangles and 9k tets, as many as fTetWild's, not 28k (λ0 within 0.3 % of
+#: fTetWild's; benchmarks/bench_meshing.py --surfaces 8k).
+REMESH_BELOW = 0.35
+#: the remeshed surface must enclose the input's volume within this fraction: at edge h the
+#: chords of curved parts cut off volume (2.0 % on the genus-4 model at preview, whose handles'
+#: tube radius is 0.9 h; 1.1 % at default)
+REMESH_VOLUME_RTOL = 0.03
 #: ... or when more than this fraction of its triangles have an angle below SKINNY_DEGREES:
 #: a constrained Delaunay mesher keeps them, and slivers grow from them (a Blender text
 #: object's cap fill: 38 % of its triangles; min dihedral 0.01° unremeshed, 1.9° remeshed)
@@ -48,6 +54,10 @@ SKINNY_DEGREES = 5.0
 #: (auto mode). fTetWild gives 3–7° on the issue-10 models; gmsh's own optimizer leaves
 #: 0.14° on the Blender text at preview (Netgen: 3.8°, 1.2 s more) and 2.4° on the
 #: 45k-triangle genus-4 model at default (Netgen: 17.5°), 11.9° on the 8k one (no retry).
+#: A surface remeshed first (:func:`maybe_remesh`) goes to Netgen's optimizer at once: gmsh's
+#: patch corners leave short edges (down to 0.07 h), and gmsh's own optimizer left slivers
+#: (0.1–1.4°) on every remeshed input measured (the text, the 8k model at preview, the 45k at
+#: default), so its first mesh was thrown away each time (8k at preview: 0.27 s + 0.68 s).
 SLIVER_DEGREES = 3.0
 
 
@@ -173,10 +183,16 @@ def sliver_gate(d: Domain, with_netgen, mesher: str) -> tuple[Domain, str | None
     """(the domain to keep, a note for the reason or None): ``d`` when its min dihedral angle
     is at least ``SLIVER_DEGREES``, else ``with_netgen()`` (the same gmsh mesh with Netgen's
     optimizer) when that passes. When neither passes, raise :class:`Slivers` in auto mode (the
-    caller falls back to fTetWild); with ``mesher="gmsh"`` keep the better of the two."""
+    caller falls back to fTetWild); with ``mesher="gmsh"`` keep the better of the two.
+    ``with_netgen=None``: ``d`` was made with Netgen's optimizer already (no second try)."""
     q = _min_dihedral(d)
     d.info["gmsh_min_dihedral_deg"] = q
     if q >= SLIVER_DEGREES:
+        return d, None
+    if with_netgen is None:
+        if mesher == "auto":
+            raise Slivers(f"gmsh mesh has slivers (min dihedral {q:.2f}°, below "
+                          f"{SLIVER_DEGREES:g}° with Netgen's optimizer)")
         return d, None
     d2 = with_netgen()
     q2 = d2.info["gmsh_min_dihedral_deg"] = _min_dihedral(d2)
@@ -231,11 +247,14 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
     try:
         Vm, Fm = (maybe_remesh(V, F, resolution, name, notes) if first == "gmsh"
                   and remesh else (V, F))
-        d = _build(Vm, Fm, which, first, name, resolution, margin, use_cache, extra)
+        netgen = {**extra, "gmsh_optimize": "netgen"}
+        remeshed = first == "gmsh" and notes.get("surface_remeshed", False)
+        d = _build(Vm, Fm, which, first, name, resolution, margin, use_cache,
+                   netgen if remeshed else extra)
         if first == "gmsh":
-            d, note = sliver_gate(d, lambda: _build(
-                Vm, Fm, which, first, name, resolution, margin, use_cache,
-                {**extra, "gmsh_optimize": "netgen"}), mesher)
+            d, note = sliver_gate(d, None if remeshed else lambda: _build(
+                Vm, Fm, which, first, name, resolution, margin, use_cache, netgen), mesher)
+            note = note or ("remeshed surface, Netgen-optimized" if remeshed else None)
             reason = f"{reason}; {note}" if note else reason
     except Slivers as exc:
         reason = f"{exc}: fTetWild"
