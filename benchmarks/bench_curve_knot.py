@@ -10,7 +10,7 @@ and the surface's topology: a Seifert surface of the trefoil has one boundary lo
 orientable, genus 1, χ = −1.
 
 Run: ``OMP_NUM_THREADS=1 PYTHONPATH=... .venv/bin/python benchmarks/bench_curve_knot.py
-[--resolution preview] [--bevel 0.2] [--preset]``.
+[--resolution preview] [--bevel 0.2] [--preset] [--once]``.
 """
 
 from __future__ import annotations
@@ -69,6 +69,8 @@ def main() -> None:
     ap.add_argument("--bevel", type=float, default=0.2)
     ap.add_argument("--preset", action="store_true",
                     help="also the preset trefoil-elongated (tube radius 0.4)")
+    ap.add_argument("--once", action="store_true",
+                    help="the cold run only (to time the whole process from outside)")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="flatbundle-bench-cache-") as cache:
         os.environ["FLATBUNDLE_CACHE"] = cache  # cold: an empty mesh cache
@@ -79,7 +81,7 @@ def main() -> None:
         flatbundle.register()
         sources = ["curve"] + (["trefoil-elongated"] if a.preset else [])
         for src in sources:
-            for state in ("cold", "cached"):
+            for state in ("cold",) if a.once else ("cold", "cached"):
                 row = run(bpy, src, a.resolution, a.bevel)
                 print(json.dumps({"state": state, "resolution": a.resolution, **row}),
                       flush=True)

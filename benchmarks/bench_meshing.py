@@ -16,6 +16,7 @@ installed, by TetGen
 (``pq1.5/10YQ``); prints seconds, tets, quality, λ0 of the class flipping around every
 handle, that zero surface's Euler characteristic and components, the end-to-end seconds
 (mesh + topology + spectrum + surface) and the ratio of each mesher's seconds to fTetWild's.
+A knot drawn as a Blender curve, end to end in the add-on: ``benchmarks/bench_curve_knot.py``.
 """
 
 from __future__ import annotations

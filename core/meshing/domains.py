@@ -7,7 +7,9 @@ default there when gmsh loads (``auto``) — and fTetWild (``tetwild``) for arbi
 as the fallback where gmsh is missing (e.g. inside Blender). gmsh keeps the given triangles, so
 the box is triangulated at the target size (:func:`.gmsh_mesher.box_surface_grid`), the ball and
 user surfaces are midpoint-subdivided (same polyhedron, same volume), and tubes are rebuilt with
-rings about ``GMSH_RING_RATIO`` × their circumferential spacing apart.
+rings about ``GMSH_RING_RATIO`` × their circumferential spacing apart and, when thin next to the
+level's edge length h, fewer points per ring (:func:`tube_segments`: ring edge ≥
+``TUBE_EDGE_RATIO`` × h), one rule for presets, curve files and Blender curves.
 
 fTetWild meshes one triangle surface. fTetWild keeps
 the tets whose winding number w.r.t. the input exceeds 1/2, so the complement of closed
