@@ -58,7 +58,7 @@ def test_tube_sampling_follows_the_level_edge_length():
     """A gmsh tube has m = clamp(⌊2πr / (TUBE_EDGE_RATIO·h)⌋, TUBE_MIN_SEGMENTS, segments)
     points per ring, rings GMSH_RING_RATIO × 2πr/m apart: the trefoil family (r = 0.4) keeps
     12 at preview (h ≈ 0.79), a 0.2 tube (a Blender curve's bevel) gets 6 there; the tube is
-    the polygonal one of that m (Pappus volume)."""
+    the polygonal one of that m (Pappus volume); an adaptive size field's finest size sets m."""
     assert dm.tube_segments(0.4, 12, 0.788) == 12
     assert dm.tube_segments(0.2, 12, 0.749) == 6
     assert dm.tube_segments(0.2, 12, 0.4) == 12  # finer levels: the requested 12
@@ -73,6 +73,11 @@ def test_tube_sampling_follows_the_level_edge_length():
     rings = int(np.ceil(kn.curve_length(c) / (dm.GMSH_RING_RATIO * 2 * np.pi * 0.2 / 6)))
     assert V.shape == (6 * rings, 3) and len(F) == 2 * 6 * rings
     assert np.isclose(kn.enclosed_volume(V, F), kn.tube_volume_exact([c], 0.2, 6), rtol=0.01)
+    # adaptive meshing: the points per ring follow the size field's finest size, the rings
+    # the level's (12 × as many vertices as rings 1.5 × 2π·0.2/12 apart)
+    V, _ = dm.gmsh_tube(c, 0.2, 12, 0.749, finest=0.1)
+    rings = int(np.ceil(kn.curve_length(c) / (dm.GMSH_RING_RATIO * 2 * np.pi * 0.2 / 12)))
+    assert V.shape == (12 * rings, 3)
 
 
 def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):

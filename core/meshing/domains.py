@@ -227,13 +227,14 @@ def tube_segments(radius: float, segments: int, size: float | None) -> int:
     return int(min(segments, max(TUBE_MIN_SEGMENTS, fit)))
 
 
-def gmsh_tube(curve: np.ndarray, radius: float, segments: int,
-              size: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """A tube for gmsh: m = :func:`tube_segments` points per ring, the curve resampled with
-    rings ``GMSH_RING_RATIO`` × 2πr/m apart (but not farther than ``size``)."""
+def gmsh_tube(curve: np.ndarray, radius: float, segments: int, size: float | None,
+              finest: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+    """A tube for gmsh: m = :func:`tube_segments` points per ring (for ``size``, or the
+    ``finest`` size of an adaptive size field when smaller), the curve resampled with rings
+    ``GMSH_RING_RATIO`` × 2πr/m apart (but not farther than ``size``)."""
     if size is None:
         return kn.tube_surface(curve, radius, segments)
-    m = tube_segments(radius, segments, size)
+    m = tube_segments(radius, segments, min(size, finest))
     edge = 2 * np.pi * radius / m
     ring = min(GMSH_RING_RATIO * edge, max(size, edge))
     n = max(3 * m // 2, int(np.ceil(kn.curve_length(curve) / ring)))
@@ -446,9 +447,11 @@ def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int =
         raise MeshError(f"{len(names)} names for {len(curves)} components")
     kn.check_tube_clearance(curves, radius, names)
     tubes = [kn.tube_surface(c, radius, segments) for c in curves]
+    sf = kw.get("size_field")  # adaptive: points per ring for the field's finest size
+    fine = np.inf if sf is None else float(np.min(sf[2]))
     extra = dict(curves=curves, tube_radius=float(radius), component_names=names,
                  mesher=mesher,
-                 holes_at=lambda h: [gmsh_tube(c, radius, segments, h) for c in curves])
+                 holes_at=lambda h: [gmsh_tube(c, radius, segments, h, fine) for c in curves])
     mesh_kw = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
     if container == "box":
         box = container_box(tubes, kw.pop("margin", 0.25), kw.pop("margin_abs", None),
