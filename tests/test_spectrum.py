@@ -151,6 +151,30 @@ def test_solvers_agree(solver: str) -> None:
     assert np.allclose(vc, vr, rtol=1e-9)
 
 
+def test_cholmod_block_solves_equal_column_solves() -> None:
+    """CHOLMOD's block path (cholmod.spsolve, four columns per pass over L) solves every
+    column as the one-column path does, for real and complex factors and right-hand sides,
+    at every width (1, 2: the dense solve; 3 and more: the sparse block)."""
+    pytest.importorskip("cvxopt")
+    from flatbundle.core.stages import factorizations
+
+    mesh = torus3_mesh(9)
+    rng = np.random.default_rng(3)
+    for psi in (None, twist_psi(mesh, np.exp(0.6j * np.pi), 1)):
+        asm = fem.assemble(mesh, psi)
+        S = asm.A + 0.5 * asm.B
+        f = factorizations.make_factorization(S, "cvxopt-cholmod")
+        assert f.block == 4
+        for m in (1, 2, 3, 4, 5, 9):
+            b = rng.standard_normal((asm.n_dofs, m)) + 1j * rng.standard_normal((asm.n_dofs, m))
+            for rhs in (b.real.copy(), b):
+                x = f.solve(rhs)
+                assert x.shape == rhs.shape and x.dtype == np.result_type(rhs, S.dtype)
+                one = np.column_stack([f.solve(rhs[:, j]) for j in range(m)])
+                assert np.abs(x - one).max() <= 1e-12 * np.abs(one).max()
+                assert np.abs(S @ x - rhs).max() < 1e-10 * np.abs(rhs).max()
+
+
 def test_nested_dissection_is_a_permutation() -> None:
     from flatbundle.core.stages.factorizations import nested_dissection
 

@@ -299,7 +299,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
             if rho_si.max() <= 100 * tol:
                 MVn = A @ V[:, na:na + pn] - sigma * BV[:, na:na + pn]
                 res = np.linalg.norm(MVn @ G, axis=0) * np.abs(lam[:w] - sigma)
-                if bx is None or bx.size != w or steps - bx_step >= 4:  # ‖B y‖ varies slowly
+                if bx is None or bx.size != w or steps - bx_step >= 8:  # ‖B y‖ varies slowly
                     bx, bx_step = np.linalg.norm(BV[:, :na] @ U[:, :w], axis=0), steps
                 rho = res / ((np.abs(lam[:w]) + scale) * bx)
             if verbose:

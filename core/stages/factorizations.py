@@ -21,9 +21,13 @@ __all__ = ["FACTORIZATIONS", "Factorization", "available_solvers", "make_factori
 
 
 class Factorization:
-    """Factor a sparse Hermitian positive definite matrix once; ``solve(b)`` many times."""
+    """Factor a sparse Hermitian positive definite matrix once; ``solve(b)`` many times.
+
+    ``block``: the number of right-hand sides one ``solve`` of a block handles best (the block
+    size the eigensolver starts with)."""
 
     name = "base"
+    block = 2
 
     def __init__(self, M: sp.spmatrix) -> None:  # pragma: no cover - interface
         raise NotImplementedError
@@ -68,9 +72,18 @@ class SuperLUFactorization(Factorization):
 
 class CvxoptCholmodFactorization(Factorization):
     """Supernodal CHOLMOD (L Lᴴ, AMD ordering, bundled OpenBLAS) from the cvxopt wheel, which
-    exists for windows-x64, macos-arm64 and linux-x64. Real symmetric or complex Hermitian."""
+    exists for windows-x64, macos-arm64 and linux-x64. Real symmetric or complex Hermitian.
+
+    A block of right-hand sides goes through ``cholmod.spsolve`` (the block as a sparse
+    matrix): CHOLMOD's ``cholmod_spsolve`` solves it four columns at a time with the
+    supernodal BLAS-3 kernels (dtrsm/dgemm), one pass over L per four columns, while
+    ``cholmod.solve`` loops over the columns of a dense block (one pass over L each).
+    Measured at 38,658 DOFs (nnz L = 20.8M, one BLAS thread): 37 ms for one column either way,
+    55–68 ms for four columns through ``spsolve`` against 150 ms through ``solve`` (and two
+    columns cost as two single ones through either, hence ``block`` = 4)."""
 
     name = "cvxopt-cholmod"
+    block = 4
 
     def __init__(self, M: sp.spmatrix) -> None:
         import cvxopt
@@ -88,11 +101,17 @@ class CvxoptCholmodFactorization(Factorization):
     def solve(self, b: np.ndarray) -> np.ndarray:
         b = np.asarray(b)
         dt = np.complex128 if (self.cplx or np.iscomplexobj(b)) else np.float64
-        if dt == np.complex128 and not self.cplx:  # real factor, complex rhs
-            return self.solve(b.real) + 1j * self.solve(b.imag)
-        X = self._cvx.matrix(np.asfortranarray(b.reshape(b.shape[0], -1), dtype=dt))
-        self._chol.solve(self.F, X)
-        return np.array(X).reshape(b.shape)
+        if dt == np.complex128 and not self.cplx:  # real factor, complex rhs: one block
+            m = b.reshape(b.shape[0], -1).shape[1]
+            y = self.solve(np.hstack([b.real.reshape(-1, m), b.imag.reshape(-1, m)]))
+            return (y[:, :m] + 1j * y[:, m:]).reshape(b.shape)
+        B = np.asfortranarray(b.reshape(b.shape[0], -1), dtype=dt)
+        if B.shape[1] < 3:  # one or two columns: the dense solve is as fast, no conversion
+            X = self._cvx.matrix(B)
+            self._chol.solve(self.F, X)
+            return np.array(X).reshape(b.shape)
+        X = self._chol.spsolve(self.F, self._cvx.sparse(self._cvx.matrix(B)))
+        return np.array(self._cvx.matrix(X)).reshape(b.shape)
 
 
 def nested_dissection(M: sp.spmatrix, leaf: int = 128) -> np.ndarray:

@@ -66,7 +66,9 @@ class _Timer:
 
 def _block_solve(A, B, k, sigma, fact, timer, progress=None) -> tuple[np.ndarray, np.ndarray]:
     """Block shift-invert Krylov–Schur (:mod:`.blockeig`): every copy of each eigenvalue, the
-    k-th eigenvalue's cluster completed (k' ≥ k pairs); ``progress(share)`` after its steps."""
+    k-th eigenvalue's cluster completed (k' ≥ k pairs); ``progress(share)`` after its steps.
+    The start block is the factorization's ``block`` (4 for CHOLMOD, whose block solve costs
+    per column less than half a single solve from three columns on)."""
     from .blockeig import block_shift_invert
 
     def solve(X):
@@ -76,6 +78,7 @@ def _block_solve(A, B, k, sigma, fact, timer, progress=None) -> tuple[np.ndarray
         return out
 
     vals, vecs, stats = block_shift_invert(A, B, k, solve, sigma, seed=_SEED,
+                                           block=getattr(fact, "block", None),
                                            rtol_cluster=CLUSTER_RTOL, progress=progress)
     timer.n_solves += int(stats.get("columns", 0))
     return vals, vecs
