@@ -79,12 +79,14 @@ entry of largest modulus of each vector made real positive. (Ties in that modulu
 symmetric meshes, can still flip a sign between runs that differ in round-off.)
 
 Cost. Every step is one block solve of the pending block (p columns) plus O(n·m·p) dense work
-for the reorthogonalisation (m = basis size). The default start block is 2: the cheapest for
-simple spectra (generic meshes), and the growth rule above handles multiplicities. Whether a
-block solve is cheaper per column than single solves depends on the factorization: SuperLU's
-multi-right-hand-side triangular solves use BLAS-3 (about 2x cheaper per column at 8 columns);
-cvxopt's ``cholmod.solve`` loops over the columns one by one, so there a block costs the same per
-column as single solves.
+for the reorthogonalisation (m = basis size). The default start block is 2: the cheapest when
+a block costs as much per column as single solves, and the growth rule above handles
+multiplicities. The spectrum stage passes the factorization's own ``block`` instead: CHOLMOD
+(core/stages/factorizations.py) solves four columns per pass over L, so a block of 4 costs about
+1.6 single solves, and it takes fewer steps *and* less time than a block of 2 at every k measured
+(benchmarks/bench_eigensolve.py: 26 steps instead of 38 at k = 10, 60 instead of 101 at k = 50,
+~200k tets); blocks of 3 or 8 take longer. At k = 50 the CGS2 reorthogonalisation against the
+basis (four passes over an n x m array per step, m ≲ 240) costs about as much as the solves.
 """
 
 from __future__ import annotations
