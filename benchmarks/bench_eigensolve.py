@@ -77,19 +77,21 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs per variant (minimum kept)")
     args = ap.parse_args()
 
-    from flatbundle.core.stages.factorizations import make_factorization, single_blas_thread
+    from flatbundle.core.stages.factorizations import make_factorization
 
     print(f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; seconds: CPU (wall)")
     head = (f"{'case':8} {'k':>3} {'variant':16} {'steps':>5} {'cols':>5} {'solves':>7} "
             f"{'eigensolve':>14} {'/ factor':>14} {'max dλ':>8}")
     for case in args.cases:
         A, B, sigma, tets = pencil(case)
-        with single_blas_thread():
+        f_cpu = f_wall = np.inf
+        for _ in range(2):  # the first factorization of a process also pays for page faults
             c0, w0 = time.process_time(), time.perf_counter()
             fact = make_factorization(A - sigma * B, "cvxopt-cholmod")
-            f_cpu, f_wall = time.process_time() - c0, time.perf_counter() - w0
+            f_cpu = min(f_cpu, time.process_time() - c0)
+            f_wall = min(f_wall, time.perf_counter() - w0)
         print(f"\n{case}: {tets} tets, {A.shape[0]} DOFs; factorization {f_cpu:.2f} s "
-              f"({f_wall:.2f} s wall)\n{head}\n" + "-" * len(head))
+              f"({f_wall:.2f} s wall, the better of two)\n{head}\n" + "-" * len(head))
         for k in args.k:
             ref = None
             for mode, block in VARIANTS:

@@ -280,7 +280,9 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
 
         # ---------------------------------------- Ritz pairs of S on span V[:, :na]
         theta, U = np.linalg.eigh(_herm(T[:na, :na]))
-        theta, U = theta[::-1], U[:, ::-1]
+        # descending; a positive-stride copy, else every product with U (restarts, ‖B y‖, the
+        # final Ritz vectors) leaves BLAS for numpy's loop: 6x slower at n = 40k
+        theta, U = theta[::-1], np.ascontiguousarray(U[:, ::-1])
         lim = max(0, na - pn)  # Ritz values trusted for decisions
         lam = np.full(na, np.inf)
         pos = theta > 0
