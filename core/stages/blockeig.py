@@ -79,12 +79,14 @@ entry of largest modulus of each vector made real positive. (Ties in that modulu
 symmetric meshes, can still flip a sign between runs that differ in round-off.)
 
 Cost. Every step is one block solve of the pending block (p columns) plus O(n·m·p) dense work
-for the reorthogonalisation (m = basis size). The default start block is 2: the cheapest for
-simple spectra (generic meshes), and the growth rule above handles multiplicities. Whether a
-block solve is cheaper per column than single solves depends on the factorization: SuperLU's
-multi-right-hand-side triangular solves use BLAS-3 (about 2x cheaper per column at 8 columns);
-cvxopt's ``cholmod.solve`` loops over the columns one by one, so there a block costs the same per
-column as single solves.
+for the reorthogonalisation (m = basis size). The default start block is 2: the cheapest when
+a block costs as much per column as single solves, and the growth rule above handles
+multiplicities. The spectrum stage passes the factorization's own ``block`` instead: CHOLMOD
+(core/stages/factorizations.py) solves four columns per pass over L, so a block of 4 costs about
+1.6 single solves, and it takes fewer steps *and* less time than a block of 2 at every k measured
+(benchmarks/bench_eigensolve.py: 26 steps instead of 38 at k = 10, 60 instead of 101 at k = 50,
+~200k tets); blocks of 3 or 8 take longer. At k = 50 the CGS2 reorthogonalisation against the
+basis (four passes over an n x m array per step, m ≲ 240) costs about as much as the solves.
 """
 
 from __future__ import annotations
@@ -278,7 +280,9 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
 
         # ---------------------------------------- Ritz pairs of S on span V[:, :na]
         theta, U = np.linalg.eigh(_herm(T[:na, :na]))
-        theta, U = theta[::-1], U[:, ::-1]
+        # descending; a positive-stride copy, else every product with U (restarts, ‖B y‖, the
+        # final Ritz vectors) leaves BLAS for numpy's loop: 6x slower at n = 40k
+        theta, U = theta[::-1], np.ascontiguousarray(U[:, ::-1])
         lim = max(0, na - pn)  # Ritz values trusted for decisions
         lam = np.full(na, np.inf)
         pos = theta > 0
@@ -299,7 +303,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
             if rho_si.max() <= 100 * tol:
                 MVn = A @ V[:, na:na + pn] - sigma * BV[:, na:na + pn]
                 res = np.linalg.norm(MVn @ G, axis=0) * np.abs(lam[:w] - sigma)
-                if bx is None or bx.size != w or steps - bx_step >= 4:  # ‖B y‖ varies slowly
+                if bx is None or bx.size != w or steps - bx_step >= 8:  # ‖B y‖ varies slowly
                     bx, bx_step = np.linalg.norm(BV[:, :na] @ U[:, :w], axis=0), steps
                 rho = res / ((np.abs(lam[:w]) + scale) * bx)
             if verbose:
