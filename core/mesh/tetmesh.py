@@ -31,6 +31,7 @@ from .errors import count_of as _count
 from .errors import name_some as _name_some
 from .errors import near as _near
 from .errors import tet_defect as _tet_defect
+from .manifold import manifold_defects
 from .metric import EUCLIDEAN, Metric
 from .rows import _group_keys, _group_rows, _sorted_columns, _unique_rows, _unpack
 
@@ -348,22 +349,9 @@ class TetMesh:
         one cycle (interior edge) or one path ending on two boundary triangles.
         Vertex star: the tets around a vertex must be connected through triangles containing it,
         and the link's Euler characteristic V - E + T must be 2 (interior) or 1 (boundary).
+        Only the vertex stars are traversed (:mod:`.manifold`: a good vertex has good edges).
         """
-        _ = self.triangle_tets  # raises on triangles in > 2 tets
-        nE, nV, m = len(self.edges), self.n_vertices, self.n_tets
-        a, b, _ = self.star_links("edge")
-        n_comp = components_per_group(6 * m, a, b, self.tet_edges.ravel(), nE)
-        bd_per_edge = np.bincount(self.triangle_edges[~self.interior_triangles].ravel(),
-                                  minlength=nE)
-        bad_e = np.flatnonzero((n_comp != 1) | ((bd_per_edge != 0) & (bd_per_edge != 2)))
-        a, b, _ = self.star_links("vertex")
-        n_comp = components_per_group(4 * m, a, b, self.tets.ravel(), nV)
-        chi = (np.bincount(self.edges.ravel(), minlength=nV)
-               - np.bincount(self.triangles.ravel(), minlength=nV)
-               + np.bincount(self.tets.ravel(), minlength=nV))
-        expect = np.where(self.boundary_vertex_mask, 1, 2)
-        bad_v = np.flatnonzero((n_comp != 1) | (chi != expect))
-        return bad_e, bad_v
+        return manifold_defects(self)
 
     def check_manifold(self) -> None:
         """Raise :class:`MeshError` unless every edge and vertex link is a disk or sphere
@@ -445,12 +433,3 @@ class TetMesh:
             "metric": self.metric.name,
         }
 
-
-def components_per_group(n_nodes: int, a: np.ndarray, b: np.ndarray,
-                          group_of_node: np.ndarray, n_groups: int) -> np.ndarray:
-    """Number of connected components of the link graph inside each group (star)."""
-    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes))
-    n_lab, lab = connected_components(g, directed=False)
-    comp_group = np.empty(n_lab, dtype=np.int64)
-    comp_group[lab] = group_of_node  # links stay inside a star: one group per component
-    return np.bincount(comp_group, minlength=n_groups)

@@ -45,7 +45,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..mesh.tetmesh import LOCAL_EDGES, TetMesh, components_per_group
+from ..mesh.manifold import components_per_group
+from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
 from .elements import P2_SUBTETS, node_positions, reference_nodes, shortest_diagonal
 from .fem import tet_dofs
 from .slivers import merge_slivers

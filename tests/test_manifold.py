@@ -1,0 +1,50 @@
+"""The manifold check traverses only the vertex stars (core/mesh/manifold.py): its bad edges and
+vertices equal those of following every edge fan, on meshes pinched in many ways."""
+
+import numpy as np
+import pytest
+
+from flatbundle.core.mesh.manifold import components_per_group
+from flatbundle.core.mesh.structured import box_mesh, torus3_mesh
+from flatbundle.core.mesh.tetmesh import TetMesh
+
+
+def every_fan_followed(mesh):
+    """The definition, edge by edge and vertex by vertex (all fans traversed)."""
+    ne, nv, m = len(mesh.edges), mesh.n_vertices, mesh.n_tets
+    a, b, _ = mesh.star_links("edge")
+    n_comp = components_per_group(6 * m, a, b, mesh.tet_edges.ravel(), ne)
+    bd = np.bincount(mesh.triangle_edges[~mesh.interior_triangles].ravel(), minlength=ne)
+    bad_e = np.flatnonzero((n_comp != 1) | ((bd != 0) & (bd != 2)))
+    a, b, _ = mesh.star_links("vertex")
+    n_comp = components_per_group(4 * m, a, b, mesh.tets.ravel(), nv)
+    chi = (np.bincount(mesh.edges.ravel(), minlength=nv)
+           - np.bincount(mesh.triangles.ravel(), minlength=nv)
+           + np.bincount(mesh.tets.ravel(), minlength=nv))
+    bad_v = np.flatnonzero((n_comp != 1) | (chi != np.where(mesh.boundary_vertex_mask, 1, 2)))
+    return bad_e, bad_v
+
+
+@pytest.mark.parametrize("make", [lambda: box_mesh(4), lambda: torus3_mesh(4)])
+def test_vertex_stars_find_the_same_defects_as_every_fan(make):
+    full = make()
+    rng = np.random.default_rng(7)
+    seen_e = seen_v = 0
+    for keep in (0.97, 0.9, 0.75, 0.5, 0.3):
+        for _ in range(6):
+            sel = np.flatnonzero(rng.random(full.n_tets) < keep)
+            mesh = TetMesh.from_arrays(full.points, full.tets[sel],
+                                       corner_coords=None if full.corner_coords is None
+                                       else full.corner_coords[sel], check_manifold=False)
+            bad_e, bad_v = mesh.manifold_defects()
+            ref_e, ref_v = every_fan_followed(mesh)
+            assert np.array_equal(bad_v, ref_v) and np.array_equal(bad_e, ref_e)
+            seen_e += bad_e.size > 0
+            seen_v += bad_v.size > bad_e.size
+    assert seen_e > 5 and seen_v > 5  # pinched edges and pinched vertices both occurred
+
+
+def test_good_meshes_have_no_defects():
+    for mesh in (box_mesh(3), torus3_mesh(3)):
+        bad_e, bad_v = mesh.manifold_defects()
+        assert bad_e.size == 0 and bad_v.size == 0
