@@ -48,3 +48,19 @@ def test_good_meshes_have_no_defects():
     for mesh in (box_mesh(3), torus3_mesh(3)):
         bad_e, bad_v = mesh.manifold_defects()
         assert bad_e.size == 0 and bad_v.size == 0
+
+
+
+def test_duplicates_are_found_across_triangles_and_among_triples():
+    """Two copies share their triangles (found without sorting the rows); three copies put a
+    triangle in three tets, and are still reported as duplicates (first), not as that."""
+    from flatbundle.core.mesh.tetmesh import MeshError
+
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [9, 9, 9.0]])
+    for tets, detail in (([[0, 1, 2, 3], [1, 2, 3, 4], [3, 2, 1, 0]], "tets 0, 2"),
+                         ([[0, 1, 2, 3], [0, 2, 1, 3], [1, 2, 3, 4], [3, 2, 1, 0]],
+                          "tets 0, 1, 3")):
+        for check in (True, False):
+            with pytest.raises(MeshError, match="tetrahedra are duplicates") as e:
+                TetMesh.from_arrays(pts, tets, check_manifold=check)
+            assert e.value.detail == detail

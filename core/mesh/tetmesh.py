@@ -41,10 +41,34 @@ LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=n
 FACE_EDGES = np.array([[3, 4, 5], [1, 2, 5], [0, 2, 4], [0, 1, 3]], dtype=np.int64)
 
 
-def signed_volumes(corners: np.ndarray) -> np.ndarray:
-    """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners."""
+def _edge_vectors(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x1-x0, x2-x0, x3-x0 of (m,4,3) corners, each as (3,m) contiguous coordinate rows."""
     d = corners[:, 1:, :] - corners[:, :1, :]
-    return np.einsum("ij,ij->i", d[:, 0], np.cross(d[:, 1], d[:, 2])) / 6.0
+    return tuple(np.ascontiguousarray(d[:, k, :].T) for k in range(3))
+
+
+def signed_volumes(corners: np.ndarray) -> np.ndarray:
+    """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners
+    (d1 · (d2 × d3), summed as (x + z) + y: the einsum of numpy 1.26 on this machine, bit for
+    bit, in passes over contiguous coordinate rows)."""
+    return _volumes(*_edge_vectors(corners))
+
+
+def _volumes(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    cx = b[1] * c[2] - b[2] * c[1]
+    cy = b[2] * c[0] - b[0] * c[2]
+    cz = b[0] * c[1] - b[1] * c[0]
+    return ((a[0] * cx + a[2] * cz) + a[1] * cy) / 6.0
+
+
+def _longest_edges(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(m,) longest of the six edge lengths, from the three edge vectors at corner 0."""
+    def sq(u):
+        return u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    l2 = np.maximum(np.maximum(sq(a), sq(b)), sq(c))
+    for u, v in ((b, a), (c, a), (c, b)):
+        l2 = np.maximum(l2, sq(u - v))
+    return np.sqrt(l2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,7 +132,8 @@ class TetMesh:
                     f"got {corner_coords.shape}"
                 )
         corners = points[tets] if corner_coords is None else corner_coords
-        if not np.isfinite(corners).all():
+        if not (corner_coords is None and np.isfinite(points).all()) and \
+                not np.isfinite(corners).all():
             raise MeshError("coordinates contain NaN or infinity")
 
         st = np.sort(tets, axis=1)
@@ -118,11 +143,10 @@ class TetMesh:
                                              "repeat a vertex (they are flat)"),
                               "remesh the domain; for a glued manifold refine the fundamental "
                               "domain so that vertex ids form a simplicial complex")
-        vol = signed_volumes(corners)
+        d = _edge_vectors(corners)
+        vol = _volumes(*d)
         # flat relative to the tet's own size (its longest edge), whatever the mesh's extent
-        edge = corners[:, LOCAL_EDGES[:, 1]] - corners[:, LOCAL_EDGES[:, 0]]
-        longest = np.sqrt(np.einsum("mkd,mkd->mk", edge, edge).max(1))
-        tiny = np.abs(vol) <= 1e-12 * longest**3
+        tiny = np.abs(vol) <= 1e-12 * _longest_edges(*d) ** 3
         if tiny.any():
             raise _tet_defect(np.flatnonzero(tiny), corners,
                               ("has zero volume (degenerate)", "have zero volume (degenerate)"),
@@ -134,15 +158,6 @@ class TetMesh:
             if corner_coords is not None:
                 corner_coords = corner_coords.copy()
                 corner_coords[inv] = corner_coords[inv][:, [0, 1, 3, 2]]
-        # (swapping two vertices leaves each row's sorted vertex ids, st, as they are)
-        _, inv_u = _unique_rows(st, len(points))
-        counts = np.bincount(inv_u)
-        if (counts > 1).any():
-            dup = np.flatnonzero(counts[inv_u] > 1)
-            raise _tet_defect(dup, corners, ("is a duplicate (another cell has the same 4 "
-                              "vertices)", "are duplicates (other cells have the same 4 "
-                              "vertices)"), "remove the copies or remesh the domain")
-
         used = np.zeros(len(points), dtype=bool)
         used[tets.ravel()] = True
         if not used.all():
@@ -154,10 +169,32 @@ class TetMesh:
         # reorienting swaps two corners, which negates the determinant exactly: |vol| is
         # bit for bit euclidean_volumes of the oriented mesh (kept, not computed again)
         mesh.__dict__["euclidean_volumes"] = np.abs(vol)
+        mesh._check_duplicates(st, corners)
         if check_manifold:
             mesh.check_manifold()
             object.__setattr__(mesh, "validated", True)  # frozen: set once, here only
         return mesh
+
+    def _check_duplicates(self, st: np.ndarray, corners: np.ndarray) -> None:
+        """Raise if two tets have the same 4 vertices (``st``: the sorted rows). Such tets
+        share their 4 triangles: with no triangle in more than two tets, they are the pairs of
+        tets across a triangle with the same opposite vertex (no sort of the rows needed)."""
+        _, _, order, starts = self._triangles
+        counts = np.diff(starts, append=order.size)
+        if counts.max() > 2:  # a non-manifold triangle (reported later): compare rows
+            _, inv_u = _unique_rows(st, int(st.max()) + 1)
+            n_same = np.bincount(inv_u)
+            dup = np.flatnonzero(n_same[inv_u] > 1)
+        else:
+            s0 = order[starts[counts == 2]]
+            s1 = order[starts[counts == 2] + 1]
+            flat = self.tets.ravel()  # slot 4t + i is opposite local vertex i
+            same = flat[s0] == flat[s1]
+            dup = np.unique(np.concatenate([s0[same], s1[same]]) // 4)
+        if dup.size:
+            raise _tet_defect(dup, corners, ("is a duplicate (another cell has the same 4 "
+                              "vertices)", "are duplicates (other cells have the same 4 "
+                              "vertices)"), "remove the copies or remesh the domain")
 
     # ------------------------------------------------------------------ geometry
     @property
