@@ -80,3 +80,40 @@ def _sorted_columns(cols: list[np.ndarray]) -> list[np.ndarray]:
     lo1, hi1 = np.minimum(a, b), np.maximum(a, b)
     t = np.maximum(lo1, c)
     return [np.minimum(lo1, c), np.minimum(t, hi1), np.maximum(t, hi1)]
+
+
+#: EDGE_OF[i, j]: the index in LOCAL_EDGES = (0,1),(0,2),(0,3),(1,2),(1,3),(2,3) of {i, j}
+EDGE_OF = np.array([[-1, 0, 1, 2], [0, -1, 3, 4], [1, 3, -1, 5], [2, 4, 5, -1]], dtype=np.int64)
+_FACES = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))  # LOCAL_FACES: all but position r
+_PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+
+
+def sorted_rows(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cols, perm): ``perm[t]`` the local vertices of tet t by increasing vertex id and
+    ``cols`` (4, m) those ids, one contiguous row per sorted position (distinct ids)."""
+    perm = np.argsort(tets, axis=1)
+    return np.ascontiguousarray(np.take_along_axis(tets, perm, 1).T), perm
+
+
+def _scatter(keys: list[np.ndarray], local: list[np.ndarray], width: int) -> np.ndarray:
+    """(m, width) array whose entry (t, local[k][t]) is keys[k][t]."""
+    m = keys[0].size
+    out = np.empty(m * width, dtype=np.int64)
+    base = width * np.arange(m, dtype=np.int64)
+    for k, loc in zip(keys, local, strict=True):
+        out[base + loc] = k
+    return out.reshape(m, width)
+
+
+def triangle_slot_keys(cols: np.ndarray, perm: np.ndarray, n: int) -> np.ndarray:
+    """(m,4) packed key (a*n + b)*n + c (a < b < c) of local face i (opposite local vertex i)
+    of every tet, from :func:`sorted_rows`: the face dropping sorted position r is opposite
+    local vertex perm[t, r]. Needs n**3 < 2**62."""
+    keys = [(cols[x] * n + cols[y]) * n + cols[z] for x, y, z in _FACES]
+    return _scatter(keys, [perm[:, r] for r in range(4)], 4)
+
+
+def edge_slot_keys(cols: np.ndarray, perm: np.ndarray, n: int) -> np.ndarray:
+    """(m,6) packed key lo*n + hi of local edge j (LOCAL_EDGES) of every tet."""
+    keys = [cols[p] * n + cols[q] for p, q in _PAIRS]
+    return _scatter(keys, [EDGE_OF[perm[:, p], perm[:, q]] for p, q in _PAIRS], 6)

@@ -33,7 +33,16 @@ from .errors import near as _near
 from .errors import tet_defect as _tet_defect
 from .manifold import manifold_defects
 from .metric import EUCLIDEAN, Metric
-from .rows import _group_keys, _group_rows, _sorted_columns, _unique_rows, _unpack
+from .rows import (
+    _group_keys,
+    _group_rows,
+    _sorted_columns,
+    _unique_rows,
+    _unpack,
+    edge_slot_keys,
+    sorted_rows,
+    triangle_slot_keys,
+)
 
 LOCAL_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
 LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
@@ -136,8 +145,8 @@ class TetMesh:
                 not np.isfinite(corners).all():
             raise MeshError("coordinates contain NaN or infinity")
 
-        st = np.sort(tets, axis=1)
-        rep = np.flatnonzero((st[:, 1:] == st[:, :-1]).any(1))
+        cols, perm = sorted_rows(tets)
+        rep = np.flatnonzero((cols[1:] == cols[:-1]).any(0))
         if rep.size:
             raise _tet_defect(rep, corners, ("repeats a vertex (it is flat)",
                                              "repeat a vertex (they are flat)"),
@@ -152,7 +161,8 @@ class TetMesh:
                               ("has zero volume (degenerate)", "have zero volume (degenerate)"),
                               "remesh the domain or remove the flat cells")
         inv = vol < 0
-        if inv.any():
+        if inv.any():  # (the sorted ids stay; local vertices 2 and 3 trade places)
+            perm = np.where(inv[:, None] & (perm >= 2), 5 - perm, perm)
             tets = tets.copy()
             tets[inv] = tets[inv][:, [0, 1, 3, 2]]
             if corner_coords is not None:
@@ -163,26 +173,28 @@ class TetMesh:
         if not used.all():
             remap = np.cumsum(used) - 1
             tets = remap[tets]
+            cols = remap[cols]  # increasing: the order of each row stays
             points = points[used]
         mesh = cls(points=points, tets=tets, corner_coords=corner_coords,
                    metric=metric or EUCLIDEAN, name=name)
         # reorienting swaps two corners, which negates the determinant exactly: |vol| is
         # bit for bit euclidean_volumes of the oriented mesh (kept, not computed again)
         mesh.__dict__["euclidean_volumes"] = np.abs(vol)
-        mesh._check_duplicates(st, corners)
+        mesh.__dict__["_sorted_rows"] = (cols, perm)
+        mesh._check_duplicates(corners)
         if check_manifold:
             mesh.check_manifold()
             object.__setattr__(mesh, "validated", True)  # frozen: set once, here only
         return mesh
 
-    def _check_duplicates(self, st: np.ndarray, corners: np.ndarray) -> None:
-        """Raise if two tets have the same 4 vertices (``st``: the sorted rows). Such tets
+    def _check_duplicates(self, corners: np.ndarray) -> None:
+        """Raise if two tets have the same 4 vertices. Such tets
         share their 4 triangles: with no triangle in more than two tets, they are the pairs of
         tets across a triangle with the same opposite vertex (no sort of the rows needed)."""
         _, _, order, starts = self._triangles
         counts = np.diff(starts, append=order.size)
         if counts.max() > 2:  # a non-manifold triangle (reported later): compare rows
-            _, inv_u = _unique_rows(st, int(st.max()) + 1)
+            _, inv_u = _unique_rows(self._sorted_rows[0].T, self.n_vertices)
             n_same = np.bincount(inv_u)
             dup = np.flatnonzero(n_same[inv_u] > 1)
         else:
@@ -225,9 +237,19 @@ class TetMesh:
     def _triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(triangles, tet_triangles, order, starts): ``order`` lists the (tet, local face)
         slots ``4*t + i`` grouped by triangle, tets ascending (:func:`_group_keys`)."""
+        n = self.n_vertices
+        if float(n) ** 3 < 2.0**62:
+            ukey, inv, order, starts = _group_keys(
+                triangle_slot_keys(*self._sorted_rows, n).ravel())
+            return _unpack(ukey, n, 3), inv.reshape(-1, 4), order, starts
         cols = _sorted_columns([self.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
-        uniq, inv, order, starts = _group_rows(cols, self.n_vertices)
+        uniq, inv, order, starts = _group_rows(cols, n)
         return uniq, inv.reshape(-1, 4), order, starts
+
+    @cached_property
+    def _sorted_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`.rows.sorted_rows` of ``tets``: (4,m) ids by sorted position, (m,4) perm."""
+        return sorted_rows(self.tets)
 
     @property
     def triangles(self) -> np.ndarray:
@@ -287,11 +309,12 @@ class TetMesh:
         return self.triangle_tets[:, 1] >= 0
 
     @cached_property
-    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+    def _edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(edges, tet_edges, order, starts): ``order`` lists the slots ``6*t + j`` grouped by
+        edge, tets ascending (the first of each group: the lowest node of the edge star)."""
         n = self.n_vertices
-        lo, hi = _sorted_columns([self.tets[:, LOCAL_EDGES[:, j]] for j in range(2)])
-        ukey, inv, _, _ = _group_keys((lo * n + hi).ravel())
-        return _unpack(ukey, n, 2), inv.reshape(-1, 6)
+        ukey, inv, order, starts = _group_keys(edge_slot_keys(*self._sorted_rows, n).ravel())
+        return _unpack(ukey, n, 2), inv.reshape(-1, 6), order, starts
 
     @property
     def edges(self) -> np.ndarray:
