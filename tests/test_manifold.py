@@ -64,3 +64,21 @@ def test_duplicates_are_found_across_triangles_and_among_triples():
             with pytest.raises(MeshError, match="tetrahedra are duplicates") as e:
                 TetMesh.from_arrays(pts, tets, check_manifold=check)
             assert e.value.detail == detail
+
+
+def test_vertex_star_table_matches_the_link_list():
+    """Each link a -> b sits in a's and b's table slot of the face crossed; the other slots are
+    boundary faces (self loops, no link)."""
+    from flatbundle.core.mesh.structured import carve_cells, square_ring_cells
+
+    mesh = carve_cells(box_mesh(6), 6, square_ring_cells(1, 4, 3))
+    vs = mesh.vertex_stars
+    k = np.arange(vs.a.size)
+    for node, other in ((vs.a, vs.b), (vs.b, vs.a)):
+        col = np.argmax(vs.lid[node] == k[:, None], axis=1)
+        assert np.array_equal(vs.lid[node, col], k) and np.array_equal(vs.nbr[node, col], other)
+    free = vs.lid < 0
+    assert free.sum() == 3 * len(mesh.boundary_triangles)  # 3 corners per boundary face
+    assert np.array_equal(vs.nbr[free], np.nonzero(free)[0])
+    v = mesh.tets.ravel()
+    assert np.array_equal(v[vs.nbr], np.repeat(v, 3).reshape(-1, 3))  # same vertex across

@@ -38,9 +38,11 @@ def components_per_group(n_nodes: int, a: np.ndarray, b: np.ndarray,
 def manifold_defects(mesh) -> tuple[np.ndarray, np.ndarray]:
     """(bad edge ids, bad vertex ids) of a :class:`~.tetmesh.TetMesh` (module docstring)."""
     _ = mesh.triangle_tets  # raises on triangles in > 2 tets
-    nv, m = mesh.n_vertices, mesh.n_tets
-    a, b, _ = mesh.star_links("vertex")
-    n_comp = components_per_group(4 * m, a, b, mesh.tets.ravel(), nv)
+    nv = mesh.n_vertices
+    n_lab, lab = mesh.vertex_stars.component_labels()
+    comp_vertex = np.empty(n_lab, dtype=np.int64)
+    comp_vertex[lab] = mesh.tets.ravel()  # a component lies in one star
+    n_comp = np.bincount(comp_vertex, minlength=nv)
     chi = (np.bincount(mesh.edges.ravel(), minlength=nv)
            - np.bincount(mesh.triangles.ravel(), minlength=nv)
            + np.bincount(mesh.tets.ravel(), minlength=nv))

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .local import EDGE_OF
+
 
 def _group_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``np.unique(key, return_inverse=True)`` of an int64 array, with the stable sort order and
@@ -82,8 +84,6 @@ def _sorted_columns(cols: list[np.ndarray]) -> list[np.ndarray]:
     return [np.minimum(lo1, c), np.minimum(t, hi1), np.maximum(t, hi1)]
 
 
-#: EDGE_OF[i, j]: the index in LOCAL_EDGES = (0,1),(0,2),(0,3),(1,2),(1,3),(2,3) of {i, j}
-EDGE_OF = np.array([[-1, 0, 1, 2], [0, -1, 3, 4], [1, 3, -1, 5], [2, 4, 5, -1]], dtype=np.int64)
 _FACES = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))  # LOCAL_FACES: all but position r
 _PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 

@@ -31,6 +31,7 @@ from .errors import count_of as _count
 from .errors import name_some as _name_some
 from .errors import near as _near
 from .errors import tet_defect as _tet_defect
+from .local import FACE_EDGES, LOCAL_EDGES, LOCAL_FACES  # noqa: F401 (the conventions live here)
 from .manifold import manifold_defects
 from .metric import EUCLIDEAN, Metric
 from .rows import (
@@ -43,11 +44,7 @@ from .rows import (
     sorted_rows,
     triangle_slot_keys,
 )
-
-LOCAL_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
-LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
-#: local edges contained in local face i (indices into LOCAL_EDGES)
-FACE_EDGES = np.array([[3, 4, 5], [1, 2, 5], [0, 2, 4], [0, 1, 3]], dtype=np.int64)
+from .starlinks import VertexStars, edge_star_links, vertex_stars
 
 
 def _edge_vectors(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -439,43 +436,30 @@ class TetMesh:
         Star nodes are (tet, local simplex) pairs numbered ``4*t + i`` (vertices) or ``6*t + j``
         (edges). Two nodes of the same simplex are linked when their tets share an interior
         triangle containing the simplex. Returns ``(a, b, tri)``: node in the lower tet, node in
-        the higher tet, and the triangle id; the dual edge runs from ``a`` to ``b``.
+        the higher tet, and the triangle id; the dual edge runs from ``a`` to ``b``
+        (:mod:`.starlinks`).
         """
         if kind == "vertex":
-            return self._vertex_star_links
-        return self._star_links(kind)
+            vs = self.vertex_stars
+            return vs.a, vs.b, vs.tri
+        if kind == "edge":
+            return edge_star_links(self.tets, self.tet_edges, self._interior_slots)
+        raise ValueError(f"kind must be 'vertex' or 'edge', not {kind!r}")
 
     @cached_property
-    def _vertex_star_links(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """star_links('vertex'), kept: the manifold check, the bundle and cuts all use it."""
-        return self._star_links("vertex")
+    def vertex_stars(self) -> VertexStars:
+        """The vertex-star links as lists and as a table (:class:`.starlinks.VertexStars`),
+        kept: the manifold check, the bundle and cuts all use them."""
+        _, inv, order, starts = self._triangles
+        return vertex_stars(self.tets, (inv.ravel(), order, starts), self._sorted_rows)
 
     @cached_property
     def _interior_slots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, i, nb, tri) for each interior triangle: its lower tet, local face there, higher
-        tet and id (shared by the vertex and edge star links)."""
+        tet and id (for the edge star links)."""
         nbr = self.tet_neighbors
         t_all, i_all = np.nonzero(nbr > np.arange(self.n_tets)[:, None])
         return t_all, i_all, nbr[t_all, i_all], self.tet_triangles[t_all, i_all]
-
-    def _star_links(self, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t_all, i_all, nb, tri = self._interior_slots
-        if kind == "vertex":
-            # the 3 local vertices of face i in t, matched to positions in nb by vertex id
-            lv = LOCAL_FACES[i_all]  # (k,3)
-            vid = self.tets[t_all[:, None], lv]
-            pos_nb = np.argmax(self.tets[nb][:, None, :] == vid[:, :, None], axis=2)
-            a = (4 * t_all[:, None] + lv).ravel()
-            b = (4 * nb[:, None] + pos_nb).ravel()
-            return a, b, np.repeat(tri, 3)
-        if kind == "edge":
-            le = FACE_EDGES[i_all]  # (k,3) local edges of face i in t
-            eid = self.tet_edges[t_all[:, None], le]
-            pos_nb = np.argmax(self.tet_edges[nb][:, None, :] == eid[:, :, None], axis=2)
-            a = (6 * t_all[:, None] + le).ravel()
-            b = (6 * nb[:, None] + pos_nb).ravel()
-            return a, b, np.repeat(tri, 3)
-        raise ValueError(f"kind must be 'vertex' or 'edge', not {kind!r}")
 
     # ------------------------------------------------------------------ reporting
     def summary(self) -> dict:

@@ -1,0 +1,103 @@
+"""Adjacency inside the stars of vertices and edges (used by :meth:`.TetMesh.star_links`).
+
+Star nodes are (tet, local simplex) pairs numbered ``4*t + i`` (vertices) or ``6*t + j``
+(edges). Two nodes of the same simplex are linked when their tets share an interior triangle
+containing the simplex; the link runs from the node in the lower tet (``a``) to the node in the
+higher one (``b``), across triangle ``tri``. Links are listed by (lower tet, its local face),
+then by the local vertices (edges) of that face in increasing local index.
+
+The vertex stars also get a table (:class:`VertexStars`): node ``4*t + l`` has one slot per
+face of t at l (the faces i ≠ l, in increasing i), holding the node across that face (itself on
+the boundary) and the link's index — a graph in CSR form with three entries per row, found from
+the sorted rows of the tets (:func:`.rows.sorted_rows`) without matching vertex ids.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .local import FACE_EDGES, FACE_OF, LOCAL_FACES
+
+_COL_LOWER = np.take_along_axis(FACE_OF, LOCAL_FACES, 1)  # FACE_OF[i, LOCAL_FACES[i]]
+
+
+@dataclass(frozen=True, eq=False)
+class VertexStars:
+    """The links of all vertex stars, as lists and as a table of three slots per node."""
+
+    a: np.ndarray  #: (k,) node in the lower tet
+    b: np.ndarray  #: (k,) node in the higher tet
+    tri: np.ndarray  #: (k,) triangle crossed
+    nbr: np.ndarray  #: (4m,3) node across each face at the node's vertex (itself: boundary)
+    lid: np.ndarray  #: (4m,3) index of that link in a/b/tri, -1 on the boundary
+
+    def graph(self, extra: np.ndarray | None = None) -> csr_matrix:
+        """The symmetric link graph (self loops on the boundary) in CSR form; ``extra``: one
+        more node, linked to the nodes ``extra`` (a super-source)."""
+        n = self.nbr.shape[0]
+        ind, ptr = self.nbr.ravel(), np.arange(0, 3 * n + 1, 3, dtype=self.nbr.dtype)
+        if extra is not None:
+            ind = np.concatenate([ind, extra.astype(ind.dtype)])
+            ptr = np.append(ptr, ind.size).astype(ind.dtype)
+            n += 1
+        return csr_matrix((np.ones(ind.size), ind, ptr), shape=(n, n))
+
+    def component_labels(self) -> tuple[int, np.ndarray]:
+        """Connected components of the link graph (one traversal of the CSR table: strongly
+        connected components of a symmetric graph, which needs no transpose)."""
+        return connected_components(self.graph(), directed=True, connection="strong")
+
+
+def vertex_stars(tets: np.ndarray, tri_groups: tuple, sorted_rows: tuple) -> VertexStars:
+    """:class:`VertexStars` from the tets, the triangle grouping ``(inv, order, starts)`` of
+    :attr:`.TetMesh._triangles` (slots ``4*t + i`` by triangle, lower tet first) and the sorted
+    rows ``(cols, perm)``. A face vertex of sorted rank q within face i of t (ranks of the
+    tet's 4 ids, skipping the rank of local i) has the same rank within the face across."""
+    m = tets.shape[0]
+    n = 4 * m
+    inv, order, starts = tri_groups
+    two = starts[np.diff(starts, append=n) == 2]
+    lower = np.zeros(n, dtype=bool)
+    lower[order[two]] = True
+    partner = np.empty(n, dtype=np.int64)
+    partner[order[two]] = order[two + 1]
+    slots = np.flatnonzero(lower)  # (lower tet, local face) ascending
+    ps = partner[slots]
+    t, i, nb, j = slots >> 2, slots & 3, ps >> 2, ps & 3
+    perm = sorted_rows[1]
+    rank = np.empty(n, dtype=np.int64)
+    rank[(4 * np.arange(m, dtype=np.int64)[:, None] + perm).ravel()] = np.tile(np.arange(4), m)
+    lv = LOCAL_FACES[i]  # (k,3)
+    r = rank[4 * t[:, None] + lv]
+    q = r - (r > rank[slots][:, None])
+    q += q >= rank[ps][:, None]
+    pos = perm.ravel()[4 * nb[:, None] + q]
+    a = 4 * t[:, None] + lv
+    b = 4 * nb[:, None] + pos
+    idx = np.int32 if n < 2**31 - 1 else np.int64
+    nbr = np.repeat(np.arange(n, dtype=idx), 3)
+    lid = np.full(3 * n, -1, dtype=idx)
+    link = np.arange(a.size, dtype=idx).reshape(a.shape)
+    for other, at in ((b, 3 * a + _COL_LOWER[i]),
+                      (a, 3 * b + FACE_OF.ravel()[4 * j[:, None] + pos])):
+        nbr[at] = other
+        lid[at] = link
+    return VertexStars(a=a.ravel(), b=b.ravel(), tri=np.repeat(inv[slots], 3),
+                       nbr=nbr.reshape(n, 3), lid=lid.reshape(n, 3))
+
+
+def edge_star_links(tets: np.ndarray, tet_edges: np.ndarray, interior_slots: tuple
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, tri) of the edge stars; ``interior_slots`` = (t, i, nb, tri) for each interior
+    triangle (lower tet, its local face, higher tet, triangle id)."""
+    t_all, i_all, nb, tri = interior_slots
+    le = FACE_EDGES[i_all]  # (k,3) local edges of face i in t
+    eid = tet_edges[t_all[:, None], le]
+    pos_nb = np.argmax(tet_edges[nb][:, None, :] == eid[:, :, None], axis=2)
+    a = (6 * t_all[:, None] + le).ravel()
+    b = (6 * nb[:, None] + pos_nb).ravel()
+    return a, b, np.repeat(tri, 3)
