@@ -29,7 +29,7 @@ _COL_LOWER = np.take_along_axis(FACE_OF, LOCAL_FACES, 1)  # FACE_OF[i, LOCAL_FAC
 class VertexStars:
     """The links of all vertex stars, as lists and as a table of three slots per node."""
 
-    a: np.ndarray  #: (k,) node in the lower tet
+    a: np.ndarray  #: (k,) node in the lower tet (int32 below 2**31 slots, as every array here)
     b: np.ndarray  #: (k,) node in the higher tet
     tri: np.ndarray  #: (k,) triangle crossed
     nbr: np.ndarray  #: (4m,3) node across each face at the node's vertex (itself: boundary)
@@ -59,34 +59,38 @@ def vertex_stars(tets: np.ndarray, tri_groups: tuple, sorted_rows: tuple) -> Ver
     tet's 4 ids, skipping the rank of local i) has the same rank within the face across."""
     m = tets.shape[0]
     n = 4 * m
+    idx = np.int32 if 3 * n < 2**31 - 1 else np.int64  # node and link numbers
     inv, order, starts = tri_groups
     two = starts[np.diff(starts, append=n) == 2]
     lower = np.zeros(n, dtype=bool)
     lower[order[two]] = True
-    partner = np.empty(n, dtype=np.int64)
+    partner = np.empty(n, dtype=idx)
     partner[order[two]] = order[two + 1]
-    slots = np.flatnonzero(lower)  # (lower tet, local face) ascending
+    slots = np.flatnonzero(lower).astype(idx)  # (lower tet, local face) ascending
     ps = partner[slots]
     t, i, nb, j = slots >> 2, slots & 3, ps >> 2, ps & 3
-    perm = sorted_rows[1]
-    rank = np.empty(n, dtype=np.int64)
-    rank[(4 * np.arange(m, dtype=np.int64)[:, None] + perm).ravel()] = np.tile(np.arange(4), m)
-    lv = LOCAL_FACES[i]  # (k,3)
-    r = rank[4 * t[:, None] + lv]
-    q = r - (r > rank[slots][:, None])
-    q += q >= rank[ps][:, None]
-    pos = perm.ravel()[4 * nb[:, None] + q]
+    perm = sorted_rows[1].astype(np.int8).ravel()
+    rank = np.zeros((m, 4), dtype=np.int8)  # rank of each local vertex's id within its tet
+    for x in range(4):
+        for y in range(4):
+            if x != y:
+                rank[:, x] += tets[:, y] < tets[:, x]
+    rank = rank.ravel()
+    lv = LOCAL_FACES.astype(idx)[i]  # (k,3)
+    q = rank[4 * t[:, None] + lv]
+    q -= q > rank[slots][:, None]  # rank within the face
+    q += q >= rank[ps][:, None]  # rank within the tet across
+    pos = perm[4 * nb[:, None] + q]
     a = 4 * t[:, None] + lv
     b = 4 * nb[:, None] + pos
-    idx = np.int32 if n < 2**31 - 1 else np.int64
     nbr = np.repeat(np.arange(n, dtype=idx), 3)
     lid = np.full(3 * n, -1, dtype=idx)
     link = np.arange(a.size, dtype=idx).reshape(a.shape)
-    for other, at in ((b, 3 * a + _COL_LOWER[i]),
-                      (a, 3 * b + FACE_OF.ravel()[4 * j[:, None] + pos])):
+    for other, at in ((b, 3 * a + _COL_LOWER.astype(idx)[i]),
+                      (a, 3 * b + FACE_OF.astype(idx).ravel()[4 * j[:, None] + pos])):
         nbr[at] = other
         lid[at] = link
-    return VertexStars(a=a.ravel(), b=b.ravel(), tri=np.repeat(inv[slots], 3),
+    return VertexStars(a=a.ravel(), b=b.ravel(), tri=np.repeat(inv[slots].astype(idx), 3),
                        nbr=nbr.reshape(n, 3), lid=lid.reshape(n, 3))
 
 

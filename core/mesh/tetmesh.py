@@ -319,6 +319,12 @@ class TetMesh:
         return self._edges[0]
 
     @property
+    def edge_first_slots(self) -> np.ndarray:
+        """(ne,) the lowest slot ``6*t + j`` holding each edge (the root of its star)."""
+        _, _, order, starts = self._edges
+        return order[starts]
+
+    @property
     def tet_edges(self) -> np.ndarray:
         """(m,6) edge id of each local edge (LOCAL_EDGES order)."""
         return self._edges[1]

@@ -17,6 +17,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
+from ..mesh.starlinks import VertexStars
 from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
 
 
@@ -50,8 +51,37 @@ class StarForest:
         hit = (i < code_s.size) & (code_s[np.minimum(i, code_s.size - 1)] == fwd)
         bwd = nodes[~hit] * (s + 1) + p_of[~hit]
         j = np.searchsorted(code_s, bwd)
-        self._fwd = (nodes[hit], order[i[hit]])
-        self._bwd = (nodes[~hit], order[j])
+        self._tree(pred, is_root, (nodes[hit], order[i[hit]]), (nodes[~hit], order[j]))
+
+    @classmethod
+    def of_vertex_stars(cls, vs: VertexStars, vertex: np.ndarray, n_vertices: int
+                        ) -> StarForest:
+        """The forest of the vertex stars from their table (:class:`.starlinks.VertexStars`;
+        ``vertex``: the vertex of each node): each star rooted at its lowest node, one BFS from
+        a super-source over the CSR table, and each tree link read from the table (no search).
+        A star that is not connected (unchecked mesh) falls back to the general form."""
+        n = vs.nbr.shape[0]
+        first = np.full(n_vertices, n, dtype=np.int64)
+        np.minimum.at(first, vertex, np.arange(n, dtype=np.int64))
+        _, pred = breadth_first_order(vs.graph(extra=first[first < n]), n, directed=True,
+                                      return_predecessors=True)
+        pred = pred[:n].astype(np.int64)
+        if (pred < 0).any():
+            return cls(n, vs.a, vs.b)
+        self = cls.__new__(cls)
+        self.n_nodes, self.a, self.b = n, vs.a, vs.b
+        is_root = pred == n
+        nodes = np.flatnonzero(~is_root)
+        p_of = pred[nodes]
+        col = np.argmax(vs.nbr[nodes] == p_of[:, None], axis=1)
+        k = vs.lid[nodes, col].astype(np.int64)
+        hit = vs.b[k] == nodes  # the link runs pred -> node
+        self._tree(pred, is_root, (nodes[hit], k[hit]), (nodes[~hit], k[~hit]))
+        return self
+
+    def _tree(self, pred: np.ndarray, is_root: np.ndarray, fwd: tuple, bwd: tuple) -> None:
+        s = self.n_nodes
+        self._fwd, self._bwd = fwd, bwd
         # pointer jumping, kept compact: at each round only nodes whose ancestor is no root
         # change (acc[root] = 0 and x + 0.0 == x), so only they are stored
         idx_t = np.int32 if s < 2**31 - 1 else np.int64
@@ -92,15 +122,13 @@ class MeshStars:
 
     def __init__(self, mesh: TetMesh) -> None:
         m = mesh.n_tets
-        a, b, self.tri = mesh.star_links("vertex")
-        self.forest = StarForest(4 * m, a, b)
-        te = mesh.tet_edges  # (m,6)
-        low = mesh.edges[te, 0]  # (m,6) lower vertex id of each local edge
-        first_is_low = mesh.tets[:, LOCAL_EDGES[:, 0]] == low
-        loc = np.where(first_is_low, LOCAL_EDGES[:, 0], LOCAL_EDGES[:, 1])
+        vs = mesh.vertex_stars
+        self.tri = vs.tri
+        self.forest = StarForest.of_vertex_stars(vs, mesh.tets.ravel(), mesh.n_vertices)
+        e0, e1 = LOCAL_EDGES[:, 0], LOCAL_EDGES[:, 1]
+        loc = np.where(mesh.tets[:, e0] < mesh.tets[:, e1], e0, e1)  # the lower vertex
         self.edge_vnode = (4 * np.arange(m)[:, None] + loc).ravel()
-        _, first = np.unique(te.ravel(), return_index=True)  # lowest node of each edge star
-        self.edge_ref = self.edge_vnode[first][te.ravel()]
+        self.edge_ref = self.edge_vnode[mesh.edge_first_slots][mesh.tet_edges.ravel()]
 
 
 _CACHE: weakref.WeakKeyDictionary[TetMesh, MeshStars] = weakref.WeakKeyDictionary()
