@@ -70,10 +70,12 @@ def star_potential(n_nodes: int, a: np.ndarray, b: np.ndarray, w: np.ndarray,
     return StarForest(n_nodes, a, b).potential(w, wrap=wrap)
 
 
+_SIGN = np.array([1.0, -1.0], dtype=np.complex128)
+
+
 def _psi_from_potential(p: np.ndarray, real: bool) -> np.ndarray:
     if real:
-        half = np.rint(2.0 * p).astype(np.int64) % 2
-        return np.where(half == 0, 1.0, -1.0).astype(np.complex128)
+        return _SIGN[(np.rint(2.0 * p) % 2.0).astype(np.intp)]
     return np.exp(2j * np.pi * p)
 
 
@@ -91,13 +93,19 @@ def make_bundle(mesh: TetMesh, phase: np.ndarray, tol: float = 1e-9) -> Bundle:
     real = bool(np.all(np.isin(phase, (0.0, 0.5))))
     m = mesh.n_tets
     stars = mesh_stars(mesh)  # class-independent: built once per mesh
-    p_v, res = stars.forest.potential(phase[stars.tri])
-    if np.abs(res).max(initial=0.0) > tol:
+    p_v, res = stars.forest.flat_potential(phase[stars.tri])
+    if res > tol:
         _raise_not_flat(mesh, phase, tol)
-    # the edge potentials are the vertex ones restricted to each edge star, re-gauged (§6)
-    p_e = np.mod(p_v[stars.edge_vnode] - p_v[stars.edge_ref], 1.0)
-    return Bundle(phase=phase, psi_vertex=_psi_from_potential(p_v, real).reshape(m, 4),
-                  psi_edge=_psi_from_potential(p_e, real).reshape(m, 6), real=real)
+    psi_v = _psi_from_potential(p_v, real)
+    # the edge potentials are the vertex ones restricted to each edge star, re-gauged (§6);
+    # for a real bundle the signs multiply exactly
+    if real:
+        psi_e = psi_v[stars.edge_vnode] * psi_v[stars.edge_ref]
+    else:
+        psi_e = _psi_from_potential(np.mod(p_v[stars.edge_vnode] - p_v[stars.edge_ref], 1.0),
+                                    real)
+    return Bundle(phase=phase, psi_vertex=psi_v.reshape(m, 4), psi_edge=psi_e.reshape(m, 6),
+                  real=real)
 
 
 def _raise_not_flat(mesh: TetMesh, phase: np.ndarray, tol: float) -> None:

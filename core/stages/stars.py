@@ -65,16 +65,16 @@ class StarForest:
         np.minimum.at(first, vertex, np.arange(n, dtype=np.int64))
         _, pred = breadth_first_order(vs.graph(extra=first[first < n]), n, directed=True,
                                       return_predecessors=True)
-        pred = pred[:n].astype(np.int64)
+        pred = pred[:n].astype(vs.nbr.dtype)
         if (pred < 0).any():
             return cls(n, vs.a, vs.b)
         self = cls.__new__(cls)
         self.n_nodes, self.a, self.b = n, vs.a, vs.b
         is_root = pred == n
-        nodes = np.flatnonzero(~is_root)
+        nodes = np.flatnonzero(~is_root).astype(vs.nbr.dtype)
         p_of = pred[nodes]
         col = np.argmax(vs.nbr[nodes] == p_of[:, None], axis=1)
-        k = vs.lid[nodes, col].astype(np.int64)
+        k = vs.lid.ravel()[3 * nodes + col]
         hit = vs.b[k] == nodes  # the link runs pred -> node
         self._tree(pred, is_root, (nodes[hit], k[hit]), (nodes[~hit], k[~hit]))
         return self
@@ -82,6 +82,11 @@ class StarForest:
     def _tree(self, pred: np.ndarray, is_root: np.ndarray, fwd: tuple, bwd: tuple) -> None:
         s = self.n_nodes
         self._fwd, self._bwd = fwd, bwd
+        cotree = np.ones(self.a.size, dtype=bool)
+        cotree[fwd[1]] = False
+        cotree[bwd[1]] = False
+        cotree = np.flatnonzero(cotree)  # the links off the tree: the only ones to check
+        self._cotree = (cotree, self.a[cotree], self.b[cotree])
         # pointer jumping, kept compact: at each round only nodes whose ancestor is no root
         # change (acc[root] = 0 and x + 0.0 == x), so only they are stored
         idx_t = np.int32 if s < 2**31 - 1 else np.int64
@@ -99,16 +104,29 @@ class StarForest:
         (p, residual per link). ``wrap``: p mod 1, residual mod 1 in [-½, ½) (turns);
         otherwise additive (exact in float64 for integer w)."""
         w = np.asarray(w, dtype=np.float64)
-        acc = np.zeros(self.n_nodes)
-        acc[self._fwd[0]] = w[self._fwd[1]]
-        acc[self._bwd[0]] = -w[self._bwd[1]]
-        for live, anc in self._jumps:
-            acc[live] += acc[anc]  # the right side is gathered first: one simultaneous round
+        acc = self._sums(w)
         if not wrap:
             return acc, acc[self.b] - acc[self.a] - w
         p = np.mod(acc, 1.0)
         res = np.mod(p[self.b] - p[self.a] - w + 0.5, 1.0) - 0.5
         return p, res
+
+    def flat_potential(self, w: np.ndarray) -> tuple[np.ndarray, float]:
+        """(p mod 1, the largest |residual| mod 1): :meth:`potential` with the residual taken
+        on the links off the tree only (on a tree link it is 0 but for rounding)."""
+        w = np.asarray(w, dtype=np.float64)
+        p = np.mod(self._sums(w), 1.0)
+        k, a, b = self._cotree
+        res = np.mod(p[b] - p[a] - w[k] + 0.5, 1.0) - 0.5
+        return p, float(np.abs(res).max(initial=0.0))
+
+    def _sums(self, w: np.ndarray) -> np.ndarray:
+        acc = np.zeros(self.n_nodes)
+        acc[self._fwd[0]] = w[self._fwd[1]]
+        acc[self._bwd[0]] = -w[self._bwd[1]]
+        for live, anc in self._jumps:
+            acc[live] += acc[anc]  # the right side is gathered first: one simultaneous round
+        return acc
 
 
 class MeshStars:
@@ -127,7 +145,7 @@ class MeshStars:
         self.forest = StarForest.of_vertex_stars(vs, mesh.tets.ravel(), mesh.n_vertices)
         e0, e1 = LOCAL_EDGES[:, 0], LOCAL_EDGES[:, 1]
         loc = np.where(mesh.tets[:, e0] < mesh.tets[:, e1], e0, e1)  # the lower vertex
-        self.edge_vnode = (4 * np.arange(m)[:, None] + loc).ravel()
+        self.edge_vnode = (4 * np.arange(m, dtype=vs.nbr.dtype)[:, None] + loc).ravel()
         self.edge_ref = self.edge_vnode[mesh.edge_first_slots][mesh.tet_edges.ravel()]
 
 
