@@ -54,9 +54,9 @@ def _edge_vectors(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def signed_volumes(corners: np.ndarray) -> np.ndarray:
-    """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners
-    (d1 · (d2 × d3), summed as (x + z) + y: the einsum of numpy 1.26 on this machine, bit for
-    bit, in passes over contiguous coordinate rows)."""
+    """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners:
+    d1 · (d2 × d3) in passes over contiguous coordinate rows, summed as (x + z) + y (the order
+    of the former ``einsum``: the same bits on numpy 1.24, 1.26 and 2.3)."""
     return _volumes(*_edge_vectors(corners))
 
 
