@@ -19,7 +19,7 @@ def _group_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     np.not_equal(s[1:], s[:-1], out=new[1:])
     starts = np.flatnonzero(new)
     inv = np.empty(len(s), dtype=np.int64)
-    inv[order] = np.cumsum(new) - 1
+    inv[order] = np.cumsum(new, dtype=np.int32 if len(s) < 2**31 else np.int64) - 1
     return s[starts], inv, order, starts
 
 
@@ -89,10 +89,16 @@ _PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 
 
 def sorted_rows(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cols, perm): ``perm[t]`` the local vertices of tet t by increasing vertex id and
-    ``cols`` (4, m) those ids, one contiguous row per sorted position (distinct ids)."""
-    perm = np.argsort(tets, axis=1)
-    return np.ascontiguousarray(np.take_along_axis(tets, perm, 1).T), perm
+    """(cols, perm): ``perm[t]`` (int8) the local vertices of tet t by increasing vertex id
+    and ``cols`` (4, m) those ids, one contiguous row per sorted position (for distinct ids
+    the argsort of each row, by a sorting network over the columns)."""
+    c = [np.ascontiguousarray(tets[:, k]) for k in range(4)]
+    p = [np.full(len(tets), k, dtype=np.int8) for k in range(4)]
+    for x, y in ((0, 1), (2, 3), (0, 2), (1, 3), (1, 2)):  # a sorting network of 4
+        swap = c[x] > c[y]
+        c[x], c[y] = np.where(swap, c[y], c[x]), np.where(swap, c[x], c[y])
+        p[x], p[y] = np.where(swap, p[y], p[x]), np.where(swap, p[x], p[y])
+    return np.stack(c), np.stack(p, axis=1)
 
 
 def _scatter(keys: list[np.ndarray], local: list[np.ndarray], width: int) -> np.ndarray:

@@ -53,6 +53,13 @@ def _edge_vectors(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return tuple(np.ascontiguousarray(d[:, k, :].T) for k in range(3))
 
 
+def _edge_rows(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_edge_vectors` of ``points[tets]`` without forming the (m,4,3) corners."""
+    pt, tt = np.ascontiguousarray(points.T), np.ascontiguousarray(tets.T)
+    x0 = pt[:, tt[0]]
+    return tuple(pt[:, tt[k]] - x0 for k in range(1, 4))
+
+
 def signed_volumes(corners: np.ndarray) -> np.ndarray:
     """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners:
     d1 · (d2 × d3) in passes over contiguous coordinate rows, summed as (x + z) + y (the order
@@ -137,24 +144,27 @@ class TetMesh:
                     f"corner_coords must have shape (m, 4, 3) = {(len(tets), 4, 3)}, "
                     f"got {corner_coords.shape}"
                 )
-        corners = points[tets] if corner_coords is None else corner_coords
-        if not (corner_coords is None and np.isfinite(points).all()) and \
-                not np.isfinite(corners).all():
+        glued = corner_coords is not None
+        if not (np.isfinite(corner_coords).all() if glued else
+                np.isfinite(points).all() or np.isfinite(points[tets]).all()):
             raise MeshError("coordinates contain NaN or infinity")
+
+        def corners(p0=points, t0=tets, c0=corner_coords) -> np.ndarray:
+            return c0 if glued else p0[t0]  # the input corners, formed for a message only
 
         cols, perm = sorted_rows(tets)
         rep = np.flatnonzero((cols[1:] == cols[:-1]).any(0))
         if rep.size:
-            raise _tet_defect(rep, corners, ("repeats a vertex (it is flat)",
+            raise _tet_defect(rep, corners(), ("repeats a vertex (it is flat)",
                                              "repeat a vertex (they are flat)"),
                               "remesh the domain; for a glued manifold refine the fundamental "
                               "domain so that vertex ids form a simplicial complex")
-        d = _edge_vectors(corners)
+        d = _edge_vectors(corner_coords) if glued else _edge_rows(points, tets)
         vol = _volumes(*d)
         # flat relative to the tet's own size (its longest edge), whatever the mesh's extent
         tiny = np.abs(vol) <= 1e-12 * _longest_edges(*d) ** 3
         if tiny.any():
-            raise _tet_defect(np.flatnonzero(tiny), corners,
+            raise _tet_defect(np.flatnonzero(tiny), corners(),
                               ("has zero volume (degenerate)", "have zero volume (degenerate)"),
                               "remesh the domain or remove the flat cells")
         inv = vol < 0
@@ -162,7 +172,7 @@ class TetMesh:
             perm = np.where(inv[:, None] & (perm >= 2), 5 - perm, perm)
             tets = tets.copy()
             tets[inv] = tets[inv][:, [0, 1, 3, 2]]
-            if corner_coords is not None:
+            if glued:
                 corner_coords = corner_coords.copy()
                 corner_coords[inv] = corner_coords[inv][:, [0, 1, 3, 2]]
         used = np.zeros(len(points), dtype=bool)
@@ -184,10 +194,10 @@ class TetMesh:
             object.__setattr__(mesh, "validated", True)  # frozen: set once, here only
         return mesh
 
-    def _check_duplicates(self, corners: np.ndarray) -> None:
-        """Raise if two tets have the same 4 vertices. Such tets
-        share their 4 triangles: with no triangle in more than two tets, they are the pairs of
-        tets across a triangle with the same opposite vertex (no sort of the rows needed)."""
+    def _check_duplicates(self, corners) -> None:
+        """Raise if two tets have the same 4 vertices (``corners()``: where, for the message).
+        Such tets share their 4 triangles: with no triangle in more than two tets, they are the
+        pairs of tets across a triangle with the same opposite vertex (no sort of the rows)."""
         _, _, order, starts = self._triangles
         counts = np.diff(starts, append=order.size)
         if counts.max() > 2:  # a non-manifold triangle (reported later): compare rows
@@ -201,7 +211,7 @@ class TetMesh:
             same = flat[s0] == flat[s1]
             dup = np.unique(np.concatenate([s0[same], s1[same]]) // 4)
         if dup.size:
-            raise _tet_defect(dup, corners, ("is a duplicate (another cell has the same 4 "
+            raise _tet_defect(dup, corners(), ("is a duplicate (another cell has the same 4 "
                               "vertices)", "are duplicates (other cells have the same 4 "
                               "vertices)"), "remove the copies or remesh the domain")
 
