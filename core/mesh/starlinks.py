@@ -44,7 +44,8 @@ class VertexStars:
             ind = np.concatenate([ind, extra.astype(ind.dtype)])
             ptr = np.append(ptr, ind.size).astype(ind.dtype)
             n += 1
-        return csr_matrix((np.ones(ind.size), ind, ptr), shape=(n, n))
+        ones = np.broadcast_to(np.float64(1.0), (ind.size,))  # weights unused: no array
+        return csr_matrix((ones, ind, ptr), shape=(n, n))
 
     def component_labels(self) -> tuple[int, np.ndarray]:
         """Connected components of the link graph (one traversal of the CSR table: strongly

@@ -61,8 +61,8 @@ class StarForest:
         a super-source over the CSR table, and each tree link read from the table (no search).
         A star that is not connected (unchecked mesh) falls back to the general form."""
         n = vs.nbr.shape[0]
-        first = np.full(n_vertices, n, dtype=np.int64)
-        np.minimum.at(first, vertex, np.arange(n, dtype=np.int64))
+        first = np.full(n_vertices, n, dtype=vs.nbr.dtype)
+        np.minimum.at(first, vertex, np.arange(n, dtype=vs.nbr.dtype))
         _, pred = breadth_first_order(vs.graph(extra=first[first < n]), n, directed=True,
                                       return_predecessors=True)
         pred = pred[:n].astype(vs.nbr.dtype)
@@ -90,7 +90,7 @@ class StarForest:
         # pointer jumping, kept compact: at each round only nodes whose ancestor is no root
         # change (acc[root] = 0 and x + 0.0 == x), so only they are stored
         idx_t = np.int32 if s < 2**31 - 1 else np.int64
-        anc = np.where(is_root, np.arange(s), pred)
+        anc = np.where(is_root, np.arange(s, dtype=pred.dtype), pred)
         self._jumps: list[tuple[np.ndarray, np.ndarray]] = []
         while True:
             live = np.flatnonzero(~is_root[anc])
