@@ -12,9 +12,20 @@ from .local import EDGE_OF
 def _group_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``np.unique(key, return_inverse=True)`` of an int64 array, with the stable sort order and
     the start of each group in it: ``(ukey, inv, order, starts)``, ``key[order[starts]] ==
-    ukey``; equal keys keep their input order (one argsort, no second pass)."""
-    order = np.argsort(key, kind="stable")
-    s = key[order]
+    ukey``; equal keys keep their input order (one sort, no second pass). When the keys leave
+    room for the positions (``key.max() * 2**bits(len) < 2**63``), the sort is a plain value
+    sort of ``key << bits | position`` (ties broken by position: stable), else a stable argsort.
+    """
+    key = np.asarray(key, dtype=np.int64)
+    shift = max(int(len(key) - 1).bit_length(), 1)
+    top = int(key.max(initial=0))
+    if key.size and key.min() >= 0 and top < 2 ** (62 - shift):
+        packed = np.sort((key << shift) | np.arange(len(key), dtype=np.int64))
+        order = packed & ((1 << shift) - 1)
+        s = packed >> shift
+    else:
+        order = np.argsort(key, kind="stable")
+        s = key[order]
     new = np.ones(len(s), dtype=bool)
     np.not_equal(s[1:], s[:-1], out=new[1:])
     starts = np.flatnonzero(new)
@@ -111,11 +122,16 @@ def _scatter(keys: list[np.ndarray], local: list[np.ndarray], width: int) -> np.
     return out.reshape(m, width)
 
 
-def triangle_slot_keys(cols: np.ndarray, perm: np.ndarray, n: int) -> np.ndarray:
-    """(m,4) packed key (a*n + b)*n + c (a < b < c) of local face i (opposite local vertex i)
-    of every tet, from :func:`sorted_rows`: the face dropping sorted position r is opposite
-    local vertex perm[t, r]. Needs n**3 < 2**62."""
-    keys = [(cols[x] * n + cols[y]) * n + cols[z] for x, y, z in _FACES]
+def triangle_slot_keys(cols: np.ndarray, perm: np.ndarray, n: int,
+                       tet_edges: np.ndarray) -> np.ndarray:
+    """(m,4) key ``e*n + c`` of local face i (opposite local vertex i) of every tet, with e the
+    id of its edge (a, b) and a < b < c: edge ids are lexicographic, so the keys order the
+    triangles as (a, b, c) do, and they stay small enough to sort with their positions
+    (:func:`_group_keys`). From :func:`sorted_rows`: the face dropping sorted position r is
+    opposite local vertex perm[t, r]."""
+    flat = tet_edges.ravel()
+    base = 6 * np.arange(len(perm), dtype=np.int64)
+    keys = [flat[base + EDGE_OF[perm[:, x], perm[:, y]]] * n + cols[z] for x, y, z in _FACES]
     return _scatter(keys, [perm[:, r] for r in range(4)], 4)
 
 

@@ -245,10 +245,13 @@ class TetMesh:
         """(triangles, tet_triangles, order, starts): ``order`` lists the (tet, local face)
         slots ``4*t + i`` grouped by triangle, tets ascending (:func:`_group_keys`)."""
         n = self.n_vertices
-        if float(n) ** 3 < 2.0**62:
+        if float(n) * len(self.edges) < 2.0**62:
             ukey, inv, order, starts = _group_keys(
-                triangle_slot_keys(*self._sorted_rows, n).ravel())
-            return _unpack(ukey, n, 3), inv.reshape(-1, 4), order, starts
+                triangle_slot_keys(*self._sorted_rows, n, self.tet_edges).ravel())
+            tri = np.empty((len(ukey), 3), dtype=np.int64)
+            tri[:, :2] = self.edges[ukey // n]
+            tri[:, 2] = ukey % n
+            return tri, inv.reshape(-1, 4), order, starts
         cols = _sorted_columns([self.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
         uniq, inv, order, starts = _group_rows(cols, n)
         return uniq, inv.reshape(-1, 4), order, starts
