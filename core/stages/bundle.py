@@ -96,12 +96,14 @@ def make_bundle(mesh: TetMesh, phase: np.ndarray, tol: float = 1e-9) -> Bundle:
     p_v, res = stars.forest.flat_potential(phase[stars.tri])
     if res > tol:
         _raise_not_flat(mesh, phase, tol)
-    psi_v = _psi_from_potential(p_v, real)
     # the edge potentials are the vertex ones restricted to each edge star, re-gauged (§6);
-    # for a real bundle the signs multiply exactly
+    # for a real bundle the half turns add mod 2
     if real:
-        psi_e = psi_v[stars.edge_vnode] * psi_v[stars.edge_ref]
+        half = (np.rint(2.0 * p_v) % 2.0).astype(np.int8)
+        psi_v = _SIGN[half]
+        psi_e = _SIGN[half[stars.edge_vnode] ^ half[stars.edge_ref]]
     else:
+        psi_v = _psi_from_potential(p_v, real)
         psi_e = _psi_from_potential(np.mod(p_v[stars.edge_vnode] - p_v[stars.edge_ref], 1.0),
                                     real)
     return Bundle(phase=phase, psi_vertex=psi_v.reshape(m, 4), psi_edge=psi_e.reshape(m, 6),
