@@ -84,8 +84,14 @@ def vertex_stars(tets: np.ndarray, tri_groups: tuple, sorted_rows: tuple) -> Ver
     pos = perm[4 * nb[:, None] + q]
     a = 4 * t[:, None] + lv
     b = 4 * nb[:, None] + pos
-    nbr = np.repeat(np.arange(n, dtype=idx), 3)
-    lid = np.full(3 * n, -1, dtype=idx)
+    nbr = np.empty(3 * n, dtype=idx)
+    lid = np.empty(3 * n, dtype=idx)
+    lower[order[two + 1]] = True  # now: every slot of an interior triangle
+    free = np.flatnonzero(~lower).astype(idx)  # boundary faces: self loops, no link
+    node = 4 * (free >> 2)[:, None] + LOCAL_FACES.astype(idx)[free & 3]
+    at = 3 * node + _COL_LOWER.astype(idx)[free & 3]
+    nbr[at] = node
+    lid[at] = -1
     link = np.arange(a.size, dtype=idx).reshape(a.shape)
     for other, at in ((b, 3 * a + _COL_LOWER.astype(idx)[i]),
                       (a, 3 * b + FACE_OF.astype(idx).ravel()[4 * j[:, None] + pos])):
