@@ -13,8 +13,9 @@ Conventions:
 exists iff ω is closed (holonomy 1 around every interior edge). We compute it for all vertex
 stars at once: one multi-source BFS forest (``scipy.sparse.csgraph``) over the star-link graph,
 built once per mesh (:mod:`.stars`), then the phases summed along tree paths by pointer jumping,
-then every link checked. Every edge star lies in the star of its lower vertex, so the edge values
-are the vertex ones re-gauged, without a second traversal.
+then the links off the tree checked (ω closed iff their residuals vanish). Every edge star lies in
+the star of its lower vertex, so the edge values are the vertex ones re-gauged, without a second
+traversal (for a real bundle: the half turns added mod 2, exactly).
 """
 
 from __future__ import annotations

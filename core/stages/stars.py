@@ -6,7 +6,11 @@ depend on w, only on the mesh: :class:`StarForest` keeps them (the tree edge of 
 its sign, and a compact pointer-jumping schedule), so a new bundle class costs a few gathers.
 
 The arithmetic is the one of a fresh BFS forest + pointer jumping: the same steps are added in the
-same order, so the potentials are bitwise those of the one-shot computation.
+same order, so the potentials are bitwise those of the one-shot computation on the same forest.
+The vertex stars of a mesh get their forest from the star table (:meth:`StarForest.of_vertex_stars`:
+roots by vertex, one BFS over the CSR table, tree links read off it): another spanning forest
+than the general one over the link list, so the same potentials up to rounding (exactly the same
+for real bundles and integer cochains), with the same gauge.
 """
 
 from __future__ import annotations
