@@ -18,7 +18,7 @@ def _exact(mesh, rng):
 def test_table_forest_gives_the_potentials_of_the_general_forest():
     mesh = carve_cells(box_mesh(6), 6, square_ring_cells(1, 4, 3))
     vs = mesh.vertex_stars
-    fast = StarForest.of_vertex_stars(vs, mesh.tets.ravel(), mesh.n_vertices)
+    fast = StarForest.of_vertex_stars(vs)
     general = StarForest(4 * mesh.n_tets, vs.a, vs.b)
     x, w = _exact(mesh, np.random.default_rng(3))
     p1, r1 = fast.potential(w, wrap=False)
@@ -42,7 +42,7 @@ def test_stars_in_pieces_fall_back_to_one_root_per_piece():
     mesh = TetMesh.from_arrays(full.points, full.tets[sel], check_manifold=False)
     assert mesh.manifold_defects()[1].size  # pinched vertices: stars in several pieces
     vs = mesh.vertex_stars
-    fast = StarForest.of_vertex_stars(vs, mesh.tets.ravel(), mesh.n_vertices)
+    fast = StarForest.of_vertex_stars(vs)
     _, w = _exact(mesh, np.random.default_rng(4))
     p1, _ = fast.potential(w, wrap=False)
     p2, _ = StarForest(4 * mesh.n_tets, vs.a, vs.b).potential(w, wrap=False)

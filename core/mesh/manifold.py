@@ -7,15 +7,17 @@ tets at v, linked through interior triangles at v) must be connected, and the li
 have Euler characteristic V - E + F = 2 (interior) or 1 (v on a boundary triangle), with
 V, E, F the edges, triangles and tets at v.
 
-Only the vertex stars are traversed. Once no triangle lies in more than two tets and no two tets
-share their four vertices, the vertex test implies the edge test at every edge of a good vertex:
-the fan of e = vw is the link of w in Lk(v), a graph of degree ≤ 2 (a union of paths and
-cycles, no loops or double links), with c_w ≥ 1 components. Splitting every vertex w of Lk(v)
-into its c_w fans gives a surface S with χ(S) = χ(Lk v) + Σ_w (c_w - 1), connected when the
-star is, and with boundary exactly when v lies on a boundary triangle. A connected closed surface
-has χ ≤ 2, one with boundary χ ≤ 1, so a good vertex forces every c_w = 1: each fan at v is
-connected, hence one cycle or one path (a connected graph of degree ≤ 2), with 0 or 2 boundary
-triangles. So a bad edge has two bad ends, and the edge fans are followed only for those.
+Only the vertex stars are traversed (one breadth-first search from the lowest node of every
+star: a star is connected iff the search reaches all its nodes). Once no triangle lies in more
+than two tets and no two tets share their four vertices, the vertex test implies the edge test
+at every edge of a good vertex: the fan of e = vw is the link of w in Lk(v), a graph of degree
+≤ 2 (a union of paths and cycles, no loops or double links), with c_w ≥ 1 components.
+Splitting every vertex w of Lk(v) into its c_w fans gives a surface S with
+χ(S) = χ(Lk v) + Σ_w (c_w - 1), connected when the star is, and with boundary exactly when v
+lies on a boundary triangle. A connected closed surface has χ ≤ 2, one with boundary χ ≤ 1, so
+a good vertex forces every c_w = 1: each fan at v is connected, hence one cycle or one path (a
+connected graph of degree ≤ 2), with 0 or 2 boundary triangles. So a bad edge has two bad ends,
+and the edge fans are followed only for those.
 """
 
 from __future__ import annotations
@@ -39,15 +41,12 @@ def manifold_defects(mesh) -> tuple[np.ndarray, np.ndarray]:
     """(bad edge ids, bad vertex ids) of a :class:`~.tetmesh.TetMesh` (module docstring)."""
     _ = mesh.triangle_tets  # raises on triangles in > 2 tets
     nv = mesh.n_vertices
-    n_lab, lab = mesh.vertex_stars.component_labels()
-    comp_vertex = np.empty(n_lab, dtype=np.int64)
-    comp_vertex[lab] = mesh.tets.ravel()  # a component lies in one star
-    n_comp = np.bincount(comp_vertex, minlength=nv)
+    apart = mesh.vertex_stars.disconnected()  # one search from the lowest node of each star
     chi = (np.bincount(mesh.edges.ravel(), minlength=nv)
            - np.bincount(mesh.triangles.ravel(), minlength=nv)
            + np.bincount(mesh.tets.ravel(), minlength=nv))
     expect = np.where(mesh.boundary_vertex_mask, 1, 2)
-    bad_v = np.flatnonzero((n_comp != 1) | (chi != expect))
+    bad_v = np.flatnonzero(apart | (chi != expect))
     bad = np.zeros(nv, dtype=bool)
     bad[bad_v] = True
     cand = np.flatnonzero(bad[mesh.edges[:, 0]] & bad[mesh.edges[:, 1]])

@@ -9,16 +9,18 @@ then by the local vertices (edges) of that face in increasing local index.
 The vertex stars also get a table (:class:`VertexStars`): node ``4*t + l`` has one slot per
 face of t at l (the faces i ≠ l, in increasing i), holding the node across that face (itself on
 the boundary) and the link's index — a graph in CSR form with three entries per row, found from
-the sorted rows of the tets (:func:`.rows.sorted_rows`) without matching vertex ids.
+the sorted rows of the tets (:func:`.rows.sorted_rows`) without matching vertex ids, and
+searched once (:attr:`VertexStars.search`) for the manifold check and the bundle's forest.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order
 
 from .local import FACE_EDGES, FACE_OF, LOCAL_FACES
 
@@ -34,6 +36,7 @@ class VertexStars:
     tri: np.ndarray  #: (k,) triangle crossed
     nbr: np.ndarray  #: (4m,3) node across each face at the node's vertex (itself: boundary)
     lid: np.ndarray  #: (4m,3) index of that link in a/b/tri, -1 on the boundary
+    vertex: np.ndarray  #: (4m,) the vertex of each node (``tets.ravel()``)
 
     def graph(self, extra: np.ndarray | None = None) -> csr_matrix:
         """The symmetric link graph (self loops on the boundary) in CSR form; ``extra``: one
@@ -47,10 +50,24 @@ class VertexStars:
         ones = np.broadcast_to(np.float64(1.0), (ind.size,))  # weights unused: no array
         return csr_matrix((ones, ind, ptr), shape=(n, n))
 
-    def component_labels(self) -> tuple[int, np.ndarray]:
-        """Connected components of the link graph (one traversal of the CSR table: strongly
-        connected components of a symmetric graph, which needs no transpose)."""
-        return connected_components(self.graph(), directed=True, connection="strong")
+    @cached_property
+    def search(self) -> np.ndarray:
+        """(4m,) BFS predecessor of every node (``4m`` at a root, negative when unreached): one
+        breadth-first search of the CSR table from a super-source linked to the lowest node of
+        every vertex star. Links stay inside a star, so a star is connected iff all its nodes
+        are reached: the manifold check and the bundle's forest share this one traversal."""
+        n = self.nbr.shape[0]
+        first = np.full(int(self.vertex.max(initial=-1)) + 1, n, dtype=self.nbr.dtype)
+        np.minimum.at(first, self.vertex, np.arange(n, dtype=self.nbr.dtype))
+        _, pred = breadth_first_order(self.graph(extra=first[first < n]), n, directed=True,
+                                      return_predecessors=True)
+        return pred[:n].astype(self.nbr.dtype)
+
+    def disconnected(self) -> np.ndarray:
+        """(nv,) True at the vertices whose star is not connected (some node unreached)."""
+        bad = np.zeros(int(self.vertex.max(initial=-1)) + 1, dtype=bool)
+        bad[self.vertex[self.search < 0]] = True
+        return bad
 
 
 def vertex_stars(tets: np.ndarray, tri_groups: tuple, sorted_rows: tuple) -> VertexStars:
@@ -98,7 +115,7 @@ def vertex_stars(tets: np.ndarray, tri_groups: tuple, sorted_rows: tuple) -> Ver
         nbr[at] = other
         lid[at] = link
     return VertexStars(a=a.ravel(), b=b.ravel(), tri=np.repeat(inv[slots].astype(idx), 3),
-                       nbr=nbr.reshape(n, 3), lid=lid.reshape(n, 3))
+                       nbr=nbr.reshape(n, 3), lid=lid.reshape(n, 3), vertex=tets.ravel())
 
 
 def edge_star_links(tets: np.ndarray, tet_edges: np.ndarray, interior_slots: tuple

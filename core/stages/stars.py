@@ -7,10 +7,10 @@ its sign, and a compact pointer-jumping schedule), so a new bundle class costs a
 
 The arithmetic is the one of a fresh BFS forest + pointer jumping: the same steps are added in the
 same order, so the potentials are bitwise those of the one-shot computation on the same forest.
-The vertex stars of a mesh get their forest from the star table (:meth:`StarForest.of_vertex_stars`:
-roots by vertex, one BFS over the CSR table, tree links read off it): another spanning forest
-than the general one over the link list, so the same potentials up to rounding (exactly the same
-for real bundles and integer cochains), with the same gauge.
+The vertex stars of a mesh get their forest from the star table (``of_vertex_stars``: roots by
+vertex, the one BFS of the table that the manifold check also uses, tree links read off it):
+another spanning forest than the general one over the link list, so the same potentials up to
+rounding (exactly the same for real bundles and integer cochains), with the same gauge.
 """
 
 from __future__ import annotations
@@ -58,18 +58,14 @@ class StarForest:
         self._tree(pred, is_root, (nodes[hit], order[i[hit]]), (nodes[~hit], order[j]))
 
     @classmethod
-    def of_vertex_stars(cls, vs: VertexStars, vertex: np.ndarray, n_vertices: int
-                        ) -> StarForest:
-        """The forest of the vertex stars from their table (:class:`.starlinks.VertexStars`;
-        ``vertex``: the vertex of each node): each star rooted at its lowest node, one BFS from
-        a super-source over the CSR table, and each tree link read from the table (no search).
-        A star that is not connected (unchecked mesh) falls back to the general form."""
+    def of_vertex_stars(cls, vs: VertexStars) -> StarForest:
+        """The forest of the vertex stars from their table (:class:`.starlinks.VertexStars`):
+        each star rooted at its lowest node, the table's one BFS from a super-source
+        (:attr:`~.starlinks.VertexStars.search`), each tree link read from the table (no
+        search of the links). A star that is not connected (unchecked mesh) falls back to the
+        general form."""
         n = vs.nbr.shape[0]
-        first = np.full(n_vertices, n, dtype=vs.nbr.dtype)
-        np.minimum.at(first, vertex, np.arange(n, dtype=vs.nbr.dtype))
-        _, pred = breadth_first_order(vs.graph(extra=first[first < n]), n, directed=True,
-                                      return_predecessors=True)
-        pred = pred[:n].astype(vs.nbr.dtype)
+        pred = vs.search  # shared with the manifold check
         if (pred < 0).any():
             return cls(n, vs.a, vs.b)
         self = cls.__new__(cls)
@@ -146,7 +142,7 @@ class MeshStars:
         m = mesh.n_tets
         vs = mesh.vertex_stars
         self.tri = vs.tri
-        self.forest = StarForest.of_vertex_stars(vs, mesh.tets.ravel(), mesh.n_vertices)
+        self.forest = StarForest.of_vertex_stars(vs)
         e0, e1 = LOCAL_EDGES[:, 0], LOCAL_EDGES[:, 1]
         loc = np.where(mesh.tets[:, e0] < mesh.tets[:, e1], e0, e1)  # the lower vertex
         self.edge_vnode = (4 * np.arange(m, dtype=vs.nbr.dtype)[:, None] + loc).ravel()
