@@ -31,19 +31,21 @@ from .errors import count_of as _count
 from .errors import name_some as _name_some
 from .errors import near as _near
 from .errors import tet_defect as _tet_defect
+from .local import FACE_EDGES, LOCAL_EDGES, LOCAL_FACES  # noqa: F401 (the conventions live here)
+from .manifold import manifold_defects
 from .metric import EUCLIDEAN, Metric
-from .rows import _group_keys, _group_rows, _sorted_columns, _unique_rows, _unpack
-
-LOCAL_FACES = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]], dtype=np.int64)
-LOCAL_EDGES = np.array([[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]], dtype=np.int64)
-#: local edges contained in local face i (indices into LOCAL_EDGES)
-FACE_EDGES = np.array([[3, 4, 5], [1, 2, 5], [0, 2, 4], [0, 1, 3]], dtype=np.int64)
-
-
-def signed_volumes(corners: np.ndarray) -> np.ndarray:
-    """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners."""
-    d = corners[:, 1:, :] - corners[:, :1, :]
-    return np.einsum("ij,ij->i", d[:, 0], np.cross(d[:, 1], d[:, 2])) / 6.0
+from .rows import (
+    _group_keys,
+    _group_rows,
+    _sorted_columns,
+    _unique_rows,
+    _unpack,
+    edge_slot_keys,
+    sorted_rows,
+    triangle_slot_keys,
+)
+from .starlinks import VertexStars, edge_star_links, vertex_stars
+from .volumes import _edge_rows, _edge_vectors, _longest_edges, _volumes, signed_volumes
 
 
 @dataclass(frozen=True, eq=False)
@@ -106,57 +108,76 @@ class TetMesh:
                     f"corner_coords must have shape (m, 4, 3) = {(len(tets), 4, 3)}, "
                     f"got {corner_coords.shape}"
                 )
-        corners = points[tets] if corner_coords is None else corner_coords
-        if not np.isfinite(corners).all():
+        glued = corner_coords is not None
+        if not (np.isfinite(corner_coords).all() if glued else
+                np.isfinite(points).all() or np.isfinite(points[tets]).all()):
             raise MeshError("coordinates contain NaN or infinity")
 
-        st = np.sort(tets, axis=1)
-        rep = np.flatnonzero((st[:, 1:] == st[:, :-1]).any(1))
+        def corners(p0=points, t0=tets, c0=corner_coords) -> np.ndarray:
+            return c0 if glued else p0[t0]  # the input corners, formed for a message only
+
+        cols, perm = sorted_rows(tets)
+        rep = np.flatnonzero((cols[1:] == cols[:-1]).any(0))
         if rep.size:
-            raise _tet_defect(rep, corners, ("repeats a vertex (it is flat)",
+            raise _tet_defect(rep, corners(), ("repeats a vertex (it is flat)",
                                              "repeat a vertex (they are flat)"),
                               "remesh the domain; for a glued manifold refine the fundamental "
                               "domain so that vertex ids form a simplicial complex")
-        vol = signed_volumes(corners)
+        d = _edge_vectors(corner_coords) if glued else _edge_rows(points, tets)
+        vol = _volumes(*d)
         # flat relative to the tet's own size (its longest edge), whatever the mesh's extent
-        edge = corners[:, LOCAL_EDGES[:, 1]] - corners[:, LOCAL_EDGES[:, 0]]
-        longest = np.sqrt(np.einsum("mkd,mkd->mk", edge, edge).max(1))
-        tiny = np.abs(vol) <= 1e-12 * longest**3
+        tiny = np.abs(vol) <= 1e-12 * _longest_edges(*d) ** 3
         if tiny.any():
-            raise _tet_defect(np.flatnonzero(tiny), corners,
+            raise _tet_defect(np.flatnonzero(tiny), corners(),
                               ("has zero volume (degenerate)", "have zero volume (degenerate)"),
                               "remesh the domain or remove the flat cells")
         inv = vol < 0
-        if inv.any():
+        if inv.any():  # (the sorted ids stay; local vertices 2 and 3 trade places)
+            perm = np.where(inv[:, None] & (perm >= 2), 5 - perm, perm)
             tets = tets.copy()
             tets[inv] = tets[inv][:, [0, 1, 3, 2]]
-            if corner_coords is not None:
+            if glued:
                 corner_coords = corner_coords.copy()
                 corner_coords[inv] = corner_coords[inv][:, [0, 1, 3, 2]]
-        # (swapping two vertices leaves each row's sorted vertex ids, st, as they are)
-        _, inv_u = _unique_rows(st, len(points))
-        counts = np.bincount(inv_u)
-        if (counts > 1).any():
-            dup = np.flatnonzero(counts[inv_u] > 1)
-            raise _tet_defect(dup, corners, ("is a duplicate (another cell has the same 4 "
-                              "vertices)", "are duplicates (other cells have the same 4 "
-                              "vertices)"), "remove the copies or remesh the domain")
-
         used = np.zeros(len(points), dtype=bool)
         used[tets.ravel()] = True
         if not used.all():
             remap = np.cumsum(used) - 1
             tets = remap[tets]
+            cols = remap[cols]  # increasing: the order of each row stays
             points = points[used]
         mesh = cls(points=points, tets=tets, corner_coords=corner_coords,
                    metric=metric or EUCLIDEAN, name=name)
         # reorienting swaps two corners, which negates the determinant exactly: |vol| is
         # bit for bit euclidean_volumes of the oriented mesh (kept, not computed again)
         mesh.__dict__["euclidean_volumes"] = np.abs(vol)
+        mesh.__dict__["_sorted_rows"] = (cols, perm)
+        mesh._check_duplicates(corners)
         if check_manifold:
             mesh.check_manifold()
             object.__setattr__(mesh, "validated", True)  # frozen: set once, here only
         return mesh
+
+    def _check_duplicates(self, corners) -> None:
+        """Raise if two tets have the same 4 vertices (``corners()``: where, for the message).
+        Such tets share their 4 triangles: with no triangle in more than two tets, they are the
+        pairs of tets across a triangle with the same opposite vertex (no sort of the rows)."""
+        _, _, order, starts = self._triangles
+        counts = np.diff(starts, append=order.size)
+        if counts.max() > 2:  # a non-manifold triangle (reported later): compare rows
+            _, inv_u = _unique_rows(self._sorted_rows[0].T, self.n_vertices)
+            n_same = np.bincount(inv_u)
+            dup = np.flatnonzero(n_same[inv_u] > 1)
+        else:
+            s0 = order[starts[counts == 2]]
+            s1 = order[starts[counts == 2] + 1]
+            flat = self.tets.ravel()  # slot 4t + i is opposite local vertex i
+            same = flat[s0] == flat[s1]
+            dup = np.unique(np.concatenate([s0[same], s1[same]]) // 4)
+        if dup.size:
+            raise _tet_defect(dup, corners(), ("is a duplicate (another cell has the same 4 "
+                              "vertices)", "are duplicates (other cells have the same 4 "
+                              "vertices)"), "remove the copies or remesh the domain")
 
     # ------------------------------------------------------------------ geometry
     @property
@@ -187,9 +208,22 @@ class TetMesh:
     def _triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(triangles, tet_triangles, order, starts): ``order`` lists the (tet, local face)
         slots ``4*t + i`` grouped by triangle, tets ascending (:func:`_group_keys`)."""
+        n = self.n_vertices
+        if float(n) * len(self.edges) < 2.0**62:
+            ukey, inv, order, starts = _group_keys(
+                triangle_slot_keys(*self._sorted_rows, n, self.tet_edges).ravel())
+            tri = np.empty((len(ukey), 3), dtype=np.int64)
+            tri[:, :2] = self.edges[ukey // n]
+            tri[:, 2] = ukey % n
+            return tri, inv.reshape(-1, 4), order, starts
         cols = _sorted_columns([self.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
-        uniq, inv, order, starts = _group_rows(cols, self.n_vertices)
+        uniq, inv, order, starts = _group_rows(cols, n)
         return uniq, inv.reshape(-1, 4), order, starts
+
+    @cached_property
+    def _sorted_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`.rows.sorted_rows` of ``tets``: (4,m) ids by sorted position, (m,4) perm."""
+        return sorted_rows(self.tets)
 
     @property
     def triangles(self) -> np.ndarray:
@@ -249,16 +283,23 @@ class TetMesh:
         return self.triangle_tets[:, 1] >= 0
 
     @cached_property
-    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+    def _edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(edges, tet_edges, order, starts): ``order`` lists the slots ``6*t + j`` grouped by
+        edge, tets ascending (the first of each group: the lowest node of the edge star)."""
         n = self.n_vertices
-        lo, hi = _sorted_columns([self.tets[:, LOCAL_EDGES[:, j]] for j in range(2)])
-        ukey, inv, _, _ = _group_keys((lo * n + hi).ravel())
-        return _unpack(ukey, n, 2), inv.reshape(-1, 6)
+        ukey, inv, order, starts = _group_keys(edge_slot_keys(*self._sorted_rows, n).ravel())
+        return _unpack(ukey, n, 2), inv.reshape(-1, 6), order, starts
 
     @property
     def edges(self) -> np.ndarray:
         """(ne,2) sorted vertex ids of every edge."""
         return self._edges[0]
+
+    @property
+    def edge_first_slots(self) -> np.ndarray:
+        """(ne,) the lowest slot ``6*t + j`` holding each edge (the root of its star)."""
+        _, _, order, starts = self._edges
+        return order[starts]
 
     @property
     def tet_edges(self) -> np.ndarray:
@@ -348,22 +389,9 @@ class TetMesh:
         one cycle (interior edge) or one path ending on two boundary triangles.
         Vertex star: the tets around a vertex must be connected through triangles containing it,
         and the link's Euler characteristic V - E + T must be 2 (interior) or 1 (boundary).
+        Only the vertex stars are traversed (:mod:`.manifold`: a good vertex has good edges).
         """
-        _ = self.triangle_tets  # raises on triangles in > 2 tets
-        nE, nV, m = len(self.edges), self.n_vertices, self.n_tets
-        a, b, _ = self.star_links("edge")
-        n_comp = components_per_group(6 * m, a, b, self.tet_edges.ravel(), nE)
-        bd_per_edge = np.bincount(self.triangle_edges[~self.interior_triangles].ravel(),
-                                  minlength=nE)
-        bad_e = np.flatnonzero((n_comp != 1) | ((bd_per_edge != 0) & (bd_per_edge != 2)))
-        a, b, _ = self.star_links("vertex")
-        n_comp = components_per_group(4 * m, a, b, self.tets.ravel(), nV)
-        chi = (np.bincount(self.edges.ravel(), minlength=nV)
-               - np.bincount(self.triangles.ravel(), minlength=nV)
-               + np.bincount(self.tets.ravel(), minlength=nV))
-        expect = np.where(self.boundary_vertex_mask, 1, 2)
-        bad_v = np.flatnonzero((n_comp != 1) | (chi != expect))
-        return bad_e, bad_v
+        return manifold_defects(self)
 
     def check_manifold(self) -> None:
         """Raise :class:`MeshError` unless every edge and vertex link is a disk or sphere
@@ -391,43 +419,30 @@ class TetMesh:
         Star nodes are (tet, local simplex) pairs numbered ``4*t + i`` (vertices) or ``6*t + j``
         (edges). Two nodes of the same simplex are linked when their tets share an interior
         triangle containing the simplex. Returns ``(a, b, tri)``: node in the lower tet, node in
-        the higher tet, and the triangle id; the dual edge runs from ``a`` to ``b``.
+        the higher tet, and the triangle id; the dual edge runs from ``a`` to ``b``
+        (:mod:`.starlinks`).
         """
         if kind == "vertex":
-            return self._vertex_star_links
-        return self._star_links(kind)
+            vs = self.vertex_stars
+            return vs.a, vs.b, vs.tri
+        if kind == "edge":
+            return edge_star_links(self.tets, self.tet_edges, self._interior_slots)
+        raise ValueError(f"kind must be 'vertex' or 'edge', not {kind!r}")
 
     @cached_property
-    def _vertex_star_links(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """star_links('vertex'), kept: the manifold check, the bundle and cuts all use it."""
-        return self._star_links("vertex")
+    def vertex_stars(self) -> VertexStars:
+        """The vertex-star links as lists and as a table (:class:`.starlinks.VertexStars`),
+        kept: the manifold check, the bundle and cuts all use them."""
+        _, inv, order, starts = self._triangles
+        return vertex_stars(self.tets, (inv.ravel(), order, starts), self._sorted_rows)
 
     @cached_property
     def _interior_slots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(t, i, nb, tri) for each interior triangle: its lower tet, local face there, higher
-        tet and id (shared by the vertex and edge star links)."""
+        tet and id (for the edge star links)."""
         nbr = self.tet_neighbors
         t_all, i_all = np.nonzero(nbr > np.arange(self.n_tets)[:, None])
         return t_all, i_all, nbr[t_all, i_all], self.tet_triangles[t_all, i_all]
-
-    def _star_links(self, kind: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t_all, i_all, nb, tri = self._interior_slots
-        if kind == "vertex":
-            # the 3 local vertices of face i in t, matched to positions in nb by vertex id
-            lv = LOCAL_FACES[i_all]  # (k,3)
-            vid = self.tets[t_all[:, None], lv]
-            pos_nb = np.argmax(self.tets[nb][:, None, :] == vid[:, :, None], axis=2)
-            a = (4 * t_all[:, None] + lv).ravel()
-            b = (4 * nb[:, None] + pos_nb).ravel()
-            return a, b, np.repeat(tri, 3)
-        if kind == "edge":
-            le = FACE_EDGES[i_all]  # (k,3) local edges of face i in t
-            eid = self.tet_edges[t_all[:, None], le]
-            pos_nb = np.argmax(self.tet_edges[nb][:, None, :] == eid[:, :, None], axis=2)
-            a = (6 * t_all[:, None] + le).ravel()
-            b = (6 * nb[:, None] + pos_nb).ravel()
-            return a, b, np.repeat(tri, 3)
-        raise ValueError(f"kind must be 'vertex' or 'edge', not {kind!r}")
 
     # ------------------------------------------------------------------ reporting
     def summary(self) -> dict:
@@ -445,12 +460,3 @@ class TetMesh:
             "metric": self.metric.name,
         }
 
-
-def components_per_group(n_nodes: int, a: np.ndarray, b: np.ndarray,
-                          group_of_node: np.ndarray, n_groups: int) -> np.ndarray:
-    """Number of connected components of the link graph inside each group (star)."""
-    g = coo_matrix((np.ones(a.size), (a, b)), shape=(n_nodes, n_nodes))
-    n_lab, lab = connected_components(g, directed=False)
-    comp_group = np.empty(n_lab, dtype=np.int64)
-    comp_group[lab] = group_of_node  # links stay inside a star: one group per component
-    return np.bincount(comp_group, minlength=n_groups)
