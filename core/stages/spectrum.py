@@ -10,7 +10,10 @@ thread count), works on complex Hermitian pencils (U(1) bundles) directly, and c
 cluster of the k-th eigenvalue. Pencils of at most ``DENSE_MAX`` DOFs are solved densely.
 
 The linear solver decides the speed; it sits behind one small interface
-(:mod:`.factorizations`); 'lobpcg-amg' (pyamg) is a low-memory alternative.
+(:mod:`.factorizations`); 'lobpcg-amg' (pyamg) is a low-memory alternative, and for P2
+'lobpcg-p1' (:mod:`.twolevel`: LOBPCG with the P1 space as exact coarse space, its factor
+~1/8 the size) is low-memory and faster than the P2 factor; 'auto' takes it for P2 pencils of
+more than ``P2_TWO_LEVEL_MIN`` DOFs.
 
 Deterministic: fixed seeds, eigenvalues ascending, eigenvectors B-orthonormal with a fixed
 phase (the entry of largest modulus is real positive); real pencils give real vectors.
@@ -33,7 +36,8 @@ from .factorizations import (
     resolve_solver,
     single_blas_thread,
 )
-from .fem import assemble
+from .fem import _psi_array, assemble
+from .twolevel import TwoLevelPreconditioner, lobpcg_two_level, p1_prolongation
 
 __all__ = ["SpectralProblem", "Spectrum", "compute_spectrum", "default_shift",
            "lowest_eigenpairs", "max_eigenpairs"]
@@ -53,6 +57,10 @@ def default_shift(A: sp.spmatrix, B: sp.spmatrix) -> float:
 
 #: pencils up to this size are solved densely (all eigenpairs, exact)
 DENSE_MAX = 600
+#: the iterative solvers (LOBPCG: no complete-cluster guarantee, SpectralProblem pads)
+LOBPCG_SOLVERS = ("lobpcg-amg", "lobpcg-p1")
+#: 'auto' solves P2 pencils above this many DOFs with 'lobpcg-p1' (benchmarks/bench_p2.py)
+P2_TWO_LEVEL_MIN = 100_000
 #: eigenvalues within CLUSTER_RTOL·(|λ| + |σ|) are copies of one eigenvalue
 CLUSTER_RTOL = 1e-8
 
@@ -110,9 +118,9 @@ def _check_pencil(A: sp.spmatrix, B: sp.spmatrix, solver: str) -> tuple:
     B = sp.csr_matrix(B)
     if A.shape != B.shape or A.shape[0] != A.shape[1]:
         raise ValueError(f"A and B must be square of the same shape, got {A.shape}, {B.shape}")
-    if solver != "lobpcg-amg" and resolve_solver(solver) not in FACTORIZATIONS:
-        raise ValueError(f"unknown solver {solver!r}; use auto, lobpcg-amg or one of "
-                         f"{', '.join(FACTORIZATIONS)}")
+    if solver not in LOBPCG_SOLVERS and resolve_solver(solver) not in FACTORIZATIONS:
+        raise ValueError(f"unknown solver {solver!r}; use auto, lobpcg-amg, lobpcg-p1 or one "
+                         f"of {', '.join(FACTORIZATIONS)}")
     return A, B
 
 
@@ -154,6 +162,12 @@ def _pairs(A, B, k: int, sigma: float, solver: str, fact, timer: _Timer, progres
         vals, vecs = eigh(A.toarray(), B.toarray())
     elif solver == "lobpcg-amg":
         vals, vecs = _lobpcg_amg(A, B, k, sigma, timer)
+    elif solver == "lobpcg-p1":
+        with single_blas_thread():
+            t = time.perf_counter()
+            vals, vecs, its = lobpcg_two_level(A, B, k, sigma, fact, seed=_SEED)
+            timer.solve += time.perf_counter() - t
+            timer.n_solves += its
     else:
         if cplx:
             A, B = A.astype(np.complex128), B.astype(np.complex128)
@@ -169,16 +183,21 @@ def _pairs(A, B, k: int, sigma: float, solver: str, fact, timer: _Timer, progres
 
 
 def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float | None = None,
-                      solver: str = "auto", _timer: _Timer | None = None
+                      solver: str = "auto", _timer: _Timer | None = None,
+                      prolongation: sp.spmatrix | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenvalues λ of A f = λ B f (A Hermitian ≥ 0, B Hermitian > 0) and
     B-orthonormal eigenvectors (n,k), ascending; real arrays for a real pencil. Exactly k
     pairs (:class:`SpectralProblem` returns the k-th eigenvalue's cluster complete).
 
     ``shift`` σ < 0 (default :func:`default_shift`); ``solver``: 'auto', a name in
-    :data:`FACTORIZATIONS`, or 'lobpcg-amg' (needs pyamg).
+    :data:`FACTORIZATIONS`, 'lobpcg-amg' (needs pyamg) or 'lobpcg-p1' (needs
+    ``prolongation``, the coarse space: :func:`.twolevel.p1_prolongation` for P2).
     """
     A, B = _check_pencil(A, B, solver)
+    if solver == "lobpcg-p1" and prolongation is None:
+        raise ValueError("solver 'lobpcg-p1' needs the prolongation from the P1 space "
+                         "(twolevel.p1_prolongation); SpectralProblem builds it for P2")
     n = A.shape[0]
     if not 1 <= k <= max_eigenpairs(n):
         raise ValueError(f"k must be in [1, {max_eigenpairs(n)}] for {n} DOFs, got {k}")
@@ -187,7 +206,8 @@ def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float 
     fact = None
     if n > DENSE_MAX and solver != "lobpcg-amg":
         t = time.perf_counter()
-        fact = make_factorization(A - sigma * B, solver)
+        fact = (TwoLevelPreconditioner(A - sigma * B, prolongation, seed=_SEED)
+                if solver == "lobpcg-p1" else make_factorization(A - sigma * B, solver))
         timer.factor = time.perf_counter() - t
     vals, vecs = _pairs(A, B, k, sigma, solver, fact, timer)
     return vals[:k], vecs[:, :k]
@@ -215,6 +235,9 @@ class SpectralProblem:
     eigenvalue* (a cluster of relative width ``CLUSTER_RTOL``). The block eigensolver returns
     complete clusters; the dense path has all pairs; for LOBPCG more pairs are asked for until
     the last cluster is followed by a larger eigenvalue.
+
+    ``solver='lobpcg-p1'`` at order 1 is the factorization path ('auto': the P1 coarse space
+    is the whole space); 'auto' at order 2 above ``P2_TWO_LEVEL_MIN`` DOFs is 'lobpcg-p1'.
     """
 
     def __init__(self, mesh: TetMesh, psi=None, order: int = 1, solver: str = "auto",
@@ -223,7 +246,12 @@ class SpectralProblem:
         self.asm = assemble(mesh, psi=psi, order=order)
         self.order = int(order)
         self.A, self.B = _check_pencil(self.asm.A, self.asm.B, solver)
+        if solver == "lobpcg-p1" and self.order == 1:
+            solver = "auto"
+        elif solver == "auto" and self.order == 2 and self.dofs > P2_TWO_LEVEL_MIN:
+            solver = "lobpcg-p1"
         self.solver = solver
+        self._psi = psi if solver == "lobpcg-p1" else None
         self.sigma = default_shift(self.A, self.B) if shift is None else float(shift)
         self.timer = _Timer()
         self.assembly_seconds = time.perf_counter() - t0
@@ -239,7 +267,14 @@ class SpectralProblem:
     def _factorization(self):
         if self._fact is None and self.dofs > DENSE_MAX and self.solver != "lobpcg-amg":
             t = time.perf_counter()
-            self._fact = make_factorization(self.A - self.sigma * self.B, self.solver)
+            S = self.A - self.sigma * self.B
+            if self.solver == "lobpcg-p1":
+                dofs = self.asm.tet_dofs
+                P = p1_prolongation(dofs, _psi_array(self._psi, 2, dofs.shape[0]),
+                                    int(dofs[:, :4].max()) + 1)
+                self._fact = TwoLevelPreconditioner(S, P, seed=_SEED)
+            else:
+                self._fact = make_factorization(S, self.solver)
             self.timer.factor = time.perf_counter() - t
         return self._fact
 
@@ -264,14 +299,14 @@ class SpectralProblem:
             if cancel is not None and cancel():
                 raise Cancelled("cancelled")
             have = 0 if vals is None else len(vals)
-            pad = max(4, k // 2) if self.solver == "lobpcg-amg" else 0
+            pad = max(4, k // 2) if self.solver in LOBPCG_SOLVERS else 0
             want = min(kmax, max(k + pad, 2 * have if pad else k))
             fact = self._factorization()
             report = None if progress is None else (lambda f: progress("spectrum", f))
             self._vals, self._vecs = _pairs(self.A, self.B, want, self.sigma, self.solver,
                                             fact, self.timer, report)
             #: the block solver completes the last cluster it returns; dense returns all pairs
-            self._last_complete = self.solver != "lobpcg-amg"
+            self._last_complete = self.solver not in LOBPCG_SOLVERS
         return Spectrum(eigenvalues=vals[:end], eigenvectors=self._vecs[:, :end],
                         order=self.order, dofs=n, seconds=time.perf_counter() - t0,
                         solver=resolve_solver(self.solver) if n > DENSE_MAX else "dense",
