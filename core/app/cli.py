@@ -352,8 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--k", type=_positive, default=10,
                         help="number of eigenpairs (every copy of the last one is included)")
         sp.add_argument("--solver", default="auto",
-                        help="eigensolver: auto (CHOLMOD shift-invert), superlu-nd, "
-                             "lobpcg-amg (needs pyamg; least memory for large P2 problems), "
+                        help="eigensolver: auto (CHOLMOD shift-invert; lobpcg-p1 for P2 "
+                             "above 50k DOFs), superlu-nd, lobpcg-p1 (P2: LOBPCG with the P1 "
+                             "space as coarse space; faster and ~4x less memory than the P2 "
+                             "factor on large meshes), lobpcg-amg (needs pyamg), "
                              "slepc (PETSc/SLEPc + MUMPS under mpirun, .venv-mpi) or "
                              "slepc-iterative (LOBPCG + GAMG under mpirun)")
 

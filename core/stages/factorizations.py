@@ -186,10 +186,12 @@ def make_factorization(M: sp.spmatrix, name: str = "auto") -> Factorization:
 
 
 def available_solvers() -> list[str]:
-    """Solver names usable here (factorizations that import, plus 'lobpcg-amg' with pyamg)."""
+    """Solver names usable here (factorizations that import, 'lobpcg-p1' (P2; any
+    factorization factors its coarse P1 pencil), plus 'lobpcg-amg' with pyamg)."""
     out = [n for n in FACTORIZATIONS if n != "cvxopt-cholmod"]
     if _has_cvxopt():
         out.append("cvxopt-cholmod")
+    out.append("lobpcg-p1")
     try:
         import pyamg  # noqa: F401
 

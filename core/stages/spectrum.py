@@ -59,8 +59,10 @@ def default_shift(A: sp.spmatrix, B: sp.spmatrix) -> float:
 DENSE_MAX = 600
 #: the iterative solvers (LOBPCG: no complete-cluster guarantee, SpectralProblem pads)
 LOBPCG_SOLVERS = ("lobpcg-amg", "lobpcg-p1")
-#: 'auto' solves P2 pencils above this many DOFs with 'lobpcg-p1' (benchmarks/bench_p2.py)
-P2_TWO_LEVEL_MIN = 100_000
+#: 'auto' solves P2 pencils above this many DOFs with 'lobpcg-p1': the crossover measured by
+#: benchmarks/bench_p2.py (k = 10, one thread): 36k DOFs 3.4 s vs 2.8 s for the P2 CHOLMOD
+#: factor, 69k 6.3 vs 7.9 s, 118k 11.7 vs 27 s, 275k 38 vs 116 s (peak 1.5 vs 6.2 GB)
+P2_TWO_LEVEL_MIN = 50_000
 #: eigenvalues within CLUSTER_RTOL·(|λ| + |σ|) are copies of one eigenvalue
 CLUSTER_RTOL = 1e-8
 
