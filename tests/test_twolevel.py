@@ -107,3 +107,17 @@ def test_lobpcg_p1_needs_a_prolongation_and_is_the_factorization_at_p1(torus):
         spectrum.lowest_eigenpairs(asm.A, asm.B, k=4, solver="lobpcg-p1")
     p1 = spectrum.SpectralProblem(mesh, None, order=1, solver="lobpcg-p1").lowest(4)
     assert p1.solver != "lobpcg-p1"
+
+
+def test_unconverged_lobpcg_raises(torus):
+    """Too few iterations: the explicit residual check refuses the pairs."""
+    from flatbundle.core.stages.twolevel import lobpcg_two_level
+
+    mesh, topo = torus
+    b = _bundle(mesh, topo, "twisted")
+    a2 = assemble(mesh, b.psi(2), order=2)
+    sigma = spectrum.default_shift(a2.A, a2.B)
+    P = p1_prolongation(a2.tet_dofs, b.psi(2), int(a2.tet_dofs[:, :4].max()) + 1)
+    M = TwoLevelPreconditioner(a2.A - sigma * a2.B, P, seed=1)
+    with pytest.warns(UserWarning), pytest.raises(RuntimeError, match="did not converge"):
+        lobpcg_two_level(a2.A, a2.B, 8, sigma, M, seed=1, maxiter=2)

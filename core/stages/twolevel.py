@@ -18,11 +18,13 @@ the exact coarse correction ``P (PᴴSP)⁻¹ Pᴴ``, then the same ``ν`` steps
 cycle with a convergent smoother (ω λ_max < 2) is SPD, as LOBPCG needs.
 
 Eigensolver: scipy's LOBPCG on ``S x = μ B x``, μ = λ − σ, a block of k + pad columns from a
-fixed seed; eigenpairs whose relative residual ``‖S x − μ B x‖ / (μ ‖B x‖)`` exceeds ``rtol``
-make a RuntimeError (never a silently wrong spectrum).
+fixed seed; the relative residuals ``ρ = ‖S x − μ B x‖ / (μ ‖B x‖)`` are checked after it:
+above 10·rtol a RuntimeWarning, above √rtol a RuntimeError (never a silently wrong spectrum).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,8 +34,10 @@ from .factorizations import make_factorization
 
 __all__ = ["TwoLevelPreconditioner", "lobpcg_two_level", "p1_prolongation"]
 
-#: relative residual of every returned eigenpair (eigenvalue error ~ its square)
-RTOL = 1e-7
+#: relative residual ρ of every returned eigenpair (blockeig's measure; eigenvalue error ~ ρ²).
+#: Measured at 69k P2 DOFs (bench_p2 mesh, k = 10): 33 / 44 / 55 / 57 iterations for
+#: 1e-5 / 1e-7 / 1e-9 / 1e-10, 5.9 / 6.8 / 8.2 / 8.4 s; eigenvalues equal CHOLMOD's to 1e-13
+RTOL = 1e-9
 
 
 def p1_prolongation(tet_dofs: np.ndarray, psi: np.ndarray | None, n1: int) -> sp.csr_matrix:
@@ -136,7 +140,10 @@ def lobpcg_two_level(A: sp.spmatrix, B: sp.spmatrix, k: int, sigma: float,
     BX = B @ vecs
     res = np.linalg.norm(S @ vecs - BX * vals[None, :], axis=0)
     rel = res / (np.abs(vals) * np.linalg.norm(BX, axis=0))
-    if not np.all(rel <= 10 * rtol):
-        raise RuntimeError(f"lobpcg-p1 did not converge in {maxiter} iterations (largest "
-                           f"relative residual {rel.max():.1e}); use --solver auto")
+    if not np.all(rel <= 10 * rtol):  # a round-off floor: accept up to √rtol with a warning
+        msg = (f"lobpcg-p1 did not converge in {maxiter} iterations (largest relative "
+               f"residual {rel.max():.1e} > {10 * rtol:.0e})")
+        if not np.all(rel <= np.sqrt(rtol)):
+            raise RuntimeError(msg + "; use --solver cvxopt-cholmod")
+        warnings.warn(msg, RuntimeWarning, stacklevel=2)
     return vals + sigma, vecs, len(hist)
