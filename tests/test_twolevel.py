@@ -121,3 +121,19 @@ def test_unconverged_lobpcg_raises(torus):
     M = TwoLevelPreconditioner(a2.A - sigma * a2.B, P, seed=1)
     with pytest.warns(UserWarning), pytest.raises(RuntimeError, match="did not converge"):
         lobpcg_two_level(a2.A, a2.B, 8, sigma, M, seed=1, maxiter=2)
+
+
+def test_auto_takes_lobpcg_p1_for_large_p2_at_small_k(torus, monkeypatch):
+    """'auto' at P2 above P2_TWO_LEVEL_MIN DOFs: lobpcg-p1 for k ≤ P2_TWO_LEVEL_MAX_K, the
+    factorization beyond; both give the same eigenvalues on one problem."""
+    mesh, topo = torus
+    monkeypatch.setattr(spectrum, "P2_TWO_LEVEL_MIN", 0)
+    monkeypatch.setattr(spectrum, "P2_TWO_LEVEL_MAX_K", 6)
+    psi = _bundle(mesh, topo, "twisted").psi(2)
+    prob = spectrum.SpectralProblem(mesh, psi, order=2)
+    small = prob.lowest(5)
+    assert small.solver == "lobpcg-p1"
+    large = prob.lowest(9)
+    assert large.solver == spectrum.resolve_solver("auto")
+    np.testing.assert_allclose(large.eigenvalues[:5], small.eigenvalues[:5], rtol=1e-8)
+    assert spectrum.SpectralProblem(mesh, None, order=1).solver == "auto"

@@ -12,8 +12,8 @@ cluster of the k-th eigenvalue. Pencils of at most ``DENSE_MAX`` DOFs are solved
 The linear solver decides the speed; it sits behind one small interface
 (:mod:`.factorizations`); 'lobpcg-amg' (pyamg) is a low-memory alternative, and for P2
 'lobpcg-p1' (:mod:`.twolevel`: LOBPCG with the P1 space as exact coarse space, its factor
-~1/8 the size) is low-memory and faster than the P2 factor; 'auto' takes it for P2 pencils of
-more than ``P2_TWO_LEVEL_MIN`` DOFs.
+~1/8 the size) is low-memory and faster than the P2 factor at small k; 'auto' takes it for
+P2 pencils of more than ``P2_TWO_LEVEL_MIN`` DOFs and k ≤ ``P2_TWO_LEVEL_MAX_K``.
 
 Deterministic: fixed seeds, eigenvalues ascending, eigenvectors B-orthonormal with a fixed
 phase (the entry of largest modulus is real positive); real pencils give real vectors.
@@ -63,6 +63,9 @@ LOBPCG_SOLVERS = ("lobpcg-amg", "lobpcg-p1")
 #: benchmarks/bench_p2.py (k = 10, one thread): 36k DOFs 3.4 s vs 2.8 s for the P2 CHOLMOD
 #: factor, 69k 6.3 vs 7.9 s, 118k 11.7 vs 27 s, 275k 38 vs 116 s (peak 1.5 vs 6.2 GB)
 P2_TWO_LEVEL_MIN = 50_000
+#: ... and only up to this k: LOBPCG's dense Rayleigh–Ritz on 3(k + pad) columns grows as k²
+#: (69k DOFs, k = 50: 143 s against 16 s for the factor)
+P2_TWO_LEVEL_MAX_K = 16
 #: eigenvalues within CLUSTER_RTOL·(|λ| + |σ|) are copies of one eigenvalue
 CLUSTER_RTOL = 1e-8
 
@@ -239,7 +242,8 @@ class SpectralProblem:
     the last cluster is followed by a larger eigenvalue.
 
     ``solver='lobpcg-p1'`` at order 1 is the factorization path ('auto': the P1 coarse space
-    is the whole space); 'auto' at order 2 above ``P2_TWO_LEVEL_MIN`` DOFs is 'lobpcg-p1'.
+    is the whole space); 'auto' at order 2 above ``P2_TWO_LEVEL_MIN`` DOFs is 'lobpcg-p1'
+    for k ≤ ``P2_TWO_LEVEL_MAX_K``, the factorization for larger k.
     """
 
     def __init__(self, mesh: TetMesh, psi=None, order: int = 1, solver: str = "auto",
@@ -250,10 +254,10 @@ class SpectralProblem:
         self.A, self.B = _check_pencil(self.asm.A, self.asm.B, solver)
         if solver == "lobpcg-p1" and self.order == 1:
             solver = "auto"
-        elif solver == "auto" and self.order == 2 and self.dofs > P2_TWO_LEVEL_MIN:
-            solver = "lobpcg-p1"
-        self.solver = solver
-        self._psi = psi if solver == "lobpcg-p1" else None
+        #: 'auto' on a large P2 pencil: lobpcg-p1 for k ≤ P2_TWO_LEVEL_MAX_K (chosen per call)
+        self._auto_p2 = solver == "auto" and self.order == 2 and self.dofs > P2_TWO_LEVEL_MIN
+        self.solver = "lobpcg-p1" if self._auto_p2 else solver
+        self._psi = psi if self.solver == "lobpcg-p1" or self._auto_p2 else None
         self.sigma = default_shift(self.A, self.B) if shift is None else float(shift)
         self.timer = _Timer()
         self.assembly_seconds = time.perf_counter() - t0
@@ -292,6 +296,10 @@ class SpectralProblem:
 
         n, kmax = self.dofs, checked_k(k, self.dofs, self.order)
         t0 = time.perf_counter()
+        if self._auto_p2:  # pairs found by either solver stay valid; only the setup changes
+            solver = "lobpcg-p1" if k <= P2_TWO_LEVEL_MAX_K else "auto"
+            if solver != self.solver:
+                self.solver, self._fact = solver, None
         while True:
             vals = self._vals
             if vals is not None and len(vals) >= k:
