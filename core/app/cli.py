@@ -353,7 +353,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="number of eigenpairs (every copy of the last one is included)")
         sp.add_argument("--solver", default="auto",
                         help="eigensolver: auto (CHOLMOD shift-invert; lobpcg-p1 for P2 "
-                             "above 50k DOFs and k <= 16), superlu-nd, lobpcg-p1 (P2: LOBPCG "
+                             "above 50k DOFs and k <= 10), superlu-nd, lobpcg-p1 (P2: LOBPCG "
                              "with the P1 space as coarse space; faster and ~4x less memory "
                              "than the P2 factor on large meshes), lobpcg-amg (needs pyamg), "
                              "slepc (PETSc/SLEPc + MUMPS under mpirun, .venv-mpi) or "

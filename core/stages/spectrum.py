@@ -63,9 +63,10 @@ LOBPCG_SOLVERS = ("lobpcg-amg", "lobpcg-p1")
 #: benchmarks/bench_p2.py (k = 10, one thread): 36k DOFs 3.4 s vs 2.8 s for the P2 CHOLMOD
 #: factor, 69k 6.3 vs 7.9 s, 118k 11.7 vs 27 s, 275k 38 vs 116 s (peak 1.5 vs 6.2 GB)
 P2_TWO_LEVEL_MIN = 50_000
-#: ... and only up to this k: LOBPCG's dense Rayleigh–Ritz on 3(k + pad) columns grows as k²
-#: (69k DOFs, k = 50: 143 s against 16 s for the factor)
-P2_TWO_LEVEL_MAX_K = 16
+#: ... and only up to this k (the default --k): at 69k DOFs k = 16 took 311 LOBPCG iterations,
+#: 34 s against 9.7 s for the factor, k = 50 143 s against 16 s (LOBPCG's iteration count and
+#: its dense Rayleigh–Ritz on 3(k + pad) columns both grow with k)
+P2_TWO_LEVEL_MAX_K = 10
 #: eigenvalues within CLUSTER_RTOL·(|λ| + |σ|) are copies of one eigenvalue
 CLUSTER_RTOL = 1e-8
 
