@@ -137,3 +137,21 @@ def test_auto_takes_lobpcg_p1_for_large_p2_at_small_k(torus, monkeypatch):
     assert large.solver == spectrum.resolve_solver("auto")
     np.testing.assert_allclose(large.eigenvalues[:5], small.eigenvalues[:5], rtol=1e-8)
     assert spectrum.SpectralProblem(mesh, None, order=1).solver == "auto"
+
+
+def test_auto_falls_back_to_the_factorization_when_lobpcg_stalls(torus, monkeypatch):
+    """'auto' never fails where the factorization would not: a stalled LOBPCG (here: 2
+    iterations allowed) hands over to it; an explicit 'lobpcg-p1' raises instead."""
+    from flatbundle.core.stages import twolevel
+
+    mesh, topo = torus
+    monkeypatch.setattr(spectrum, "P2_TWO_LEVEL_MIN", 0)
+    monkeypatch.setattr(twolevel, "MAXITER", 2)
+    psi = _bundle(mesh, topo, "twisted").psi(2)
+    ref = spectrum.SpectralProblem(mesh, psi, order=2, solver=spectrum.resolve_solver("auto"))
+    with pytest.warns(UserWarning):
+        got = spectrum.SpectralProblem(mesh, psi, order=2).lowest(6)
+    assert got.solver == spectrum.resolve_solver("auto")
+    np.testing.assert_allclose(got.eigenvalues, ref.lowest(6).eigenvalues, rtol=1e-10)
+    with pytest.warns(UserWarning), pytest.raises(RuntimeError, match="did not converge"):
+        spectrum.SpectralProblem(mesh, psi, order=2, solver="lobpcg-p1").lowest(6)

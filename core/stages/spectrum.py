@@ -314,8 +314,14 @@ class SpectralProblem:
             want = min(kmax, max(k + pad, 2 * have if pad else k))
             fact = self._factorization()
             report = None if progress is None else (lambda f: progress("spectrum", f))
-            self._vals, self._vecs = _pairs(self.A, self.B, want, self.sigma, self.solver,
-                                            fact, self.timer, report)
+            try:
+                self._vals, self._vecs = _pairs(self.A, self.B, want, self.sigma, self.solver,
+                                                fact, self.timer, report)
+            except RuntimeError:  # LOBPCG stalled (a block end splitting a tight cluster)
+                if not (self._auto_p2 and self.solver == "lobpcg-p1"):
+                    raise
+                self._auto_p2, self.solver, self._fact = False, "auto", None
+                continue  # 'auto' falls back to the factorization
             #: the block solver completes the last cluster it returns; dense returns all pairs
             self._last_complete = self.solver not in LOBPCG_SOLVERS
         return Spectrum(eigenvalues=vals[:end], eigenvectors=self._vecs[:, :end],

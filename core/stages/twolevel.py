@@ -38,6 +38,8 @@ __all__ = ["TwoLevelPreconditioner", "lobpcg_two_level", "p1_prolongation"]
 #: Measured at 69k P2 DOFs (bench_p2 mesh, k = 10): 33 / 44 / 55 / 57 iterations for
 #: 1e-5 / 1e-7 / 1e-9 / 1e-10, 5.9 / 6.8 / 8.2 / 8.4 s; eigenvalues equal CHOLMOD's to 1e-13
 RTOL = 1e-9
+#: LOBPCG iterations before giving up (k = 10 takes 41–57 on the bench_p2 meshes)
+MAXITER = 500
 
 
 def p1_prolongation(tet_dofs: np.ndarray, psi: np.ndarray | None, n1: int) -> sp.csr_matrix:
@@ -116,12 +118,14 @@ class TwoLevelPreconditioner:
 
 
 def lobpcg_two_level(A: sp.spmatrix, B: sp.spmatrix, k: int, sigma: float,
-                     prec: TwoLevelPreconditioner, seed: int, rtol: float = RTOL,
-                     maxiter: int = 500) -> tuple[np.ndarray, np.ndarray, int]:
+                     prec: TwoLevelPreconditioner, seed: int, rtol: float | None = None,
+                     maxiter: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The k lowest eigenpairs (λ, B-orthonormal X) of A x = λ B x by LOBPCG on
     S = A − σB with ``prec``; returns (λ, X, iterations). k is the block size."""
     from scipy.sparse.linalg import LinearOperator, lobpcg
 
+    rtol = RTOL if rtol is None else rtol
+    maxiter = MAXITER if maxiter is None else maxiter
     S = prec.S
     n = S.shape[0]
     cplx = np.iscomplexobj(S.data) or np.iscomplexobj(B.data) or np.iscomplexobj(prec.P.data)
