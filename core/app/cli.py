@@ -352,12 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--k", type=_positive, default=10,
                         help="number of eigenpairs (every copy of the last one is included)")
         sp.add_argument("--solver", default="auto",
-                        help="eigensolver: auto (CHOLMOD shift-invert; lobpcg-p1 for P2 "
-                             "above 50k DOFs and k <= 10), superlu-nd, lobpcg-p1 (P2: LOBPCG "
-                             "with the P1 space as coarse space; faster and ~4x less memory "
-                             "than the P2 factor on large meshes), lobpcg-amg (needs pyamg), "
-                             "slepc (PETSc/SLEPc + MUMPS under mpirun, .venv-mpi) or "
-                             "slepc-iterative (LOBPCG + GAMG under mpirun)")
+                        help="auto (CHOLMOD shift-invert; lobpcg-p1 for P2 above 50k DOFs, "
+                             "k <= 10), superlu-nd, lobpcg-p1 (P2: LOBPCG, P1 coarse space; ~4x "
+                             "less memory than the P2 factor), lobpcg-amg (pyamg), slepc / "
+                             "slepc-iterative (PETSc/SLEPc under mpirun, .venv-mpi)")
 
     sp = sub.add_parser("info", help="topology: Betti numbers, H_1 with torsion, Z2 classes")
     common(sp)
