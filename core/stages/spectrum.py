@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from ..mesh.tetmesh import TetMesh
 from ..progress import Progress
+from .blockeig import NoConvergence
 from .borth import fix_phase
 from .factorizations import (
     FACTORIZATIONS,
@@ -37,7 +38,7 @@ from .factorizations import (
     single_blas_thread,
 )
 from .fem import _psi_array, assemble
-from .twolevel import TwoLevelPreconditioner, lobpcg_two_level, p1_prolongation
+from .twolevel import TwoLevelPreconditioner, lobpcg_two_level, p1_prolongation, start_block
 
 __all__ = ["SpectralProblem", "Spectrum", "compute_spectrum", "default_shift",
            "lowest_eigenpairs", "max_eigenpairs"]
@@ -92,7 +93,7 @@ def _block_solve(A, B, k, sigma, fact, timer, progress=None) -> tuple[np.ndarray
         return out
 
     vals, vecs, stats = block_shift_invert(A, B, k, solve, sigma, seed=_SEED,
-                                           block=getattr(fact, "block", None),
+                                           block=fact.block,
                                            rtol_cluster=CLUSTER_RTOL, progress=progress)
     timer.n_solves += int(stats.get("columns", 0))
     return vals, vecs
@@ -110,9 +111,7 @@ def _lobpcg_amg(A, B, k, sigma, timer) -> tuple[np.ndarray, np.ndarray]:
     timer.factor = time.perf_counter() - t
     n = A.shape[0]
     m = min(k + max(4, k // 2), n - 1)
-    X = np.random.default_rng(_SEED).standard_normal((n, m))
-    if np.iscomplexobj(A.data):
-        X = X + 1j * np.random.default_rng(_SEED + 1).standard_normal((n, m))
+    X = start_block(n, m, np.iscomplexobj(A.data), _SEED)
     t = time.perf_counter()
     vals, vecs = lobpcg(S, X, B=B, M=prec, largest=False, tol=1e-8, maxiter=400)
     timer.solve = time.perf_counter() - t
@@ -188,6 +187,14 @@ def _pairs(A, B, k: int, sigma: float, solver: str, fact, timer: _Timer, progres
     return vals, vecs
 
 
+def _setup(S: sp.spmatrix, solver: str, prolongation: sp.spmatrix | None):
+    """What the solver needs of S = A − σB: the two-level preconditioner ('lobpcg-p1', on the
+    coarse space ``prolongation``) or a factorization."""
+    if solver == "lobpcg-p1":
+        return TwoLevelPreconditioner(S, prolongation, seed=_SEED)
+    return make_factorization(S, solver)
+
+
 def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float | None = None,
                       solver: str = "auto", _timer: _Timer | None = None,
                       prolongation: sp.spmatrix | None = None
@@ -212,8 +219,7 @@ def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float 
     fact = None
     if n > DENSE_MAX and solver != "lobpcg-amg":
         t = time.perf_counter()
-        fact = (TwoLevelPreconditioner(A - sigma * B, prolongation, seed=_SEED)
-                if solver == "lobpcg-p1" else make_factorization(A - sigma * B, solver))
+        fact = _setup(A - sigma * B, solver, prolongation)
         timer.factor = time.perf_counter() - t
     vals, vecs = _pairs(A, B, k, sigma, solver, fact, timer)
     return vals[:k], vecs[:, :k]
@@ -258,11 +264,13 @@ class SpectralProblem:
         #: 'auto' on a large P2 pencil: lobpcg-p1 for k ≤ P2_TWO_LEVEL_MAX_K (chosen per call)
         self._auto_p2 = solver == "auto" and self.order == 2 and self.dofs > P2_TWO_LEVEL_MIN
         self.solver = "lobpcg-p1" if self._auto_p2 else solver
-        self._psi = psi if self.solver == "lobpcg-p1" or self._auto_p2 else None
+        self._psi = psi
+        self._n_vertices = mesh.n_vertices
         self.sigma = default_shift(self.A, self.B) if shift is None else float(shift)
         self.timer = _Timer()
         self.assembly_seconds = time.perf_counter() - t0
-        self._fact = None
+        #: the setup of each solver used (a factorization or the two-level preconditioner)
+        self._setups: dict = {}
         self._vals: np.ndarray | None = None
         self._vecs: np.ndarray | None = None
         self._last_complete = False
@@ -271,17 +279,20 @@ class SpectralProblem:
     def dofs(self) -> int:
         return int(self.A.shape[0])
 
+    @property
+    def _fact(self):
+        """The current solver's setup (None before it is needed)."""
+        return self._setups.get(self.solver)
+
     def _factorization(self):
         if self._fact is None and self.dofs > DENSE_MAX and self.solver != "lobpcg-amg":
             t = time.perf_counter()
-            S = self.A - self.sigma * self.B
+            P = None
             if self.solver == "lobpcg-p1":
                 dofs = self.asm.tet_dofs
                 P = p1_prolongation(dofs, _psi_array(self._psi, 2, dofs.shape[0]),
-                                    int(dofs[:, :4].max()) + 1)
-                self._fact = TwoLevelPreconditioner(S, P, seed=_SEED)
-            else:
-                self._fact = make_factorization(S, self.solver)
+                                    self._n_vertices)
+            self._setups[self.solver] = _setup(self.A - self.sigma * self.B, self.solver, P)
             self.timer.factor = time.perf_counter() - t
         return self._fact
 
@@ -297,10 +308,6 @@ class SpectralProblem:
 
         n, kmax = self.dofs, checked_k(k, self.dofs, self.order)
         t0 = time.perf_counter()
-        if self._auto_p2:  # pairs found by either solver stay valid; only the setup changes
-            solver = "lobpcg-p1" if k <= P2_TWO_LEVEL_MAX_K else "auto"
-            if solver != self.solver:
-                self.solver, self._fact = solver, None
         while True:
             vals = self._vals
             if vals is not None and len(vals) >= k:
@@ -309,6 +316,8 @@ class SpectralProblem:
                     break
             if cancel is not None and cancel():
                 raise Cancelled("cancelled")
+            if self._auto_p2:  # pairs found by either solver stay valid; each keeps its setup
+                self.solver = "lobpcg-p1" if k <= P2_TWO_LEVEL_MAX_K else "auto"
             have = 0 if vals is None else len(vals)
             pad = max(4, k // 2) if self.solver in LOBPCG_SOLVERS else 0
             want = min(kmax, max(k + pad, 2 * have if pad else k))
@@ -317,10 +326,10 @@ class SpectralProblem:
             try:
                 self._vals, self._vecs = _pairs(self.A, self.B, want, self.sigma, self.solver,
                                                 fact, self.timer, report)
-            except RuntimeError:  # LOBPCG stalled (a block end splitting a tight cluster)
+            except NoConvergence:  # LOBPCG stalled (a block end splitting a tight cluster)
                 if not (self._auto_p2 and self.solver == "lobpcg-p1"):
                     raise
-                self._auto_p2, self.solver, self._fact = False, "auto", None
+                self._auto_p2, self.solver = False, "auto"
                 continue  # 'auto' falls back to the factorization
             #: the block solver completes the last cluster it returns; dense returns all pairs
             self._last_complete = self.solver not in LOBPCG_SOLVERS

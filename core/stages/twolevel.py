@@ -30,9 +30,11 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..mesh.local import LOCAL_EDGES
+from .blockeig import NoConvergence
+from .borth import relative_residuals
 from .factorizations import make_factorization
 
-__all__ = ["TwoLevelPreconditioner", "lobpcg_two_level", "p1_prolongation"]
+__all__ = ["TwoLevelPreconditioner", "lobpcg_two_level", "p1_prolongation", "start_block"]
 
 #: relative residual ρ of every returned eigenpair (blockeig's measure; eigenvalue error ~ ρ²).
 #: Measured at 69k P2 DOFs (bench_p2 mesh, k = 10): 33 / 44 / 55 / 57 iterations for
@@ -40,6 +42,15 @@ __all__ = ["TwoLevelPreconditioner", "lobpcg_two_level", "p1_prolongation"]
 RTOL = 1e-9
 #: LOBPCG iterations before giving up (k = 10 takes 41–57 on the bench_p2 meshes)
 MAXITER = 500
+
+
+def start_block(n: int, m: int, cplx: bool, seed: int) -> np.ndarray:
+    """The fixed (n, m) LOBPCG start block: standard normal from ``seed``, plus i times one from
+    ``seed + 1`` for a complex pencil."""
+    X = np.random.default_rng(seed).standard_normal((n, m))
+    if cplx:
+        X = X + 1j * np.random.default_rng(seed + 1).standard_normal((n, m))
+    return X
 
 
 def p1_prolongation(tet_dofs: np.ndarray, psi: np.ndarray | None, n1: int) -> sp.csr_matrix:
@@ -129,10 +140,7 @@ def lobpcg_two_level(A: sp.spmatrix, B: sp.spmatrix, k: int, sigma: float,
     S = prec.S
     n = S.shape[0]
     cplx = np.iscomplexobj(S.data) or np.iscomplexobj(B.data) or np.iscomplexobj(prec.P.data)
-    rng = np.random.default_rng(seed)
-    X = rng.standard_normal((n, k))
-    if cplx:
-        X = X + 1j * np.random.default_rng(seed + 1).standard_normal((n, k))
+    X = start_block(n, k, cplx, seed)
     dt = np.complex128 if cplx else np.float64
     M = LinearOperator((n, n), matvec=prec.apply, matmat=prec.apply, dtype=dt)
     # scipy's tolerance is absolute on ‖S x − μ B x‖ (x B-normalized, ‖Bx‖ ~ √diag B): scale
@@ -140,14 +148,12 @@ def lobpcg_two_level(A: sp.spmatrix, B: sp.spmatrix, k: int, sigma: float,
     scale = 100.0 * abs(sigma) * np.sqrt(np.median(np.abs(B.diagonal())))
     vals, vecs, hist = lobpcg(S, X, B=B, M=M, largest=False, tol=rtol * scale,
                               maxiter=maxiter, retResidualNormsHistory=True)
-    vals = np.asarray(vals).real
-    BX = B @ vecs
-    res = np.linalg.norm(S @ vecs - BX * vals[None, :], axis=0)
-    rel = res / (np.abs(vals) * np.linalg.norm(BX, axis=0))
+    vals = np.asarray(vals).real + sigma
+    rel = relative_residuals(A, B, vecs, vals, sigma)  # |λ| + |σ| = |μ| (σ < 0 < λ)
     if not np.all(rel <= 10 * rtol):  # a round-off floor: accept up to √rtol with a warning
         msg = (f"lobpcg-p1 did not converge in {maxiter} iterations (largest relative "
                f"residual {rel.max():.1e} > {10 * rtol:.0e})")
         if not np.all(rel <= np.sqrt(rtol)):
-            raise RuntimeError(msg + "; use --solver cvxopt-cholmod")
+            raise NoConvergence(msg + "; use --solver cvxopt-cholmod", {"iterations": len(hist)})
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
-    return vals + sigma, vecs, len(hist)
+    return vals, vecs, len(hist)
