@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .local import EDGE_OF
+from .local import EDGE_OF, LOCAL_EDGES, LOCAL_FACES
 
 
 def _group_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -95,8 +95,8 @@ def _sorted_columns(cols: list[np.ndarray]) -> list[np.ndarray]:
     return [np.minimum(lo1, c), np.minimum(t, hi1), np.maximum(t, hi1)]
 
 
-_FACES = ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2))  # LOCAL_FACES: all but position r
-_PAIRS = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
+_FACES = tuple(map(tuple, LOCAL_FACES.tolist()))  # face r: all but position r
+_PAIRS = tuple(map(tuple, LOCAL_EDGES.tolist()))
 
 
 def sorted_rows(tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

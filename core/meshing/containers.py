@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..mesh.tetmesh import MeshError
+from ..mesh.trisurf import face_vectors
 from .surfaces import sphere_surface
 
 
@@ -41,7 +42,7 @@ BALL_SUBDIVISIONS = 2
 def icosphere_inradius(radius: float, subdivisions: int) -> float:
     """Distance from the center to the nearest facet plane of :func:`sphere_surface`."""
     V, F = sphere_surface([0.0, 0.0, 0.0], radius, subdivisions)
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n = face_vectors(V, F)
     return float(np.abs(np.einsum("ij,ij->i", n / np.linalg.norm(n, axis=1, keepdims=True),
                                   V[F[:, 0]])).min())
 

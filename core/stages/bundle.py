@@ -74,9 +74,8 @@ def star_potential(n_nodes: int, a: np.ndarray, b: np.ndarray, w: np.ndarray,
 _SIGN = np.array([1.0, -1.0], dtype=np.complex128)
 
 
-def _psi_from_potential(p: np.ndarray, real: bool) -> np.ndarray:
-    if real:
-        return _SIGN[(np.rint(2.0 * p) % 2.0).astype(np.intp)]
+def _psi_from_potential(p: np.ndarray) -> np.ndarray:
+    """ψ = e^{2πip} of a U(1) potential in turns (real bundles use the half turns instead)."""
     return np.exp(2j * np.pi * p)
 
 
@@ -104,9 +103,8 @@ def make_bundle(mesh: TetMesh, phase: np.ndarray, tol: float = 1e-9) -> Bundle:
         psi_v = _SIGN[half]
         psi_e = _SIGN[half[stars.edge_vnode] ^ half[stars.edge_ref]]
     else:
-        psi_v = _psi_from_potential(p_v, real)
-        psi_e = _psi_from_potential(np.mod(p_v[stars.edge_vnode] - p_v[stars.edge_ref], 1.0),
-                                    real)
+        psi_v = _psi_from_potential(p_v)
+        psi_e = _psi_from_potential(np.mod(p_v[stars.edge_vnode] - p_v[stars.edge_ref], 1.0))
     return Bundle(phase=phase, psi_vertex=psi_v.reshape(m, 4), psi_edge=psi_e.reshape(m, 6),
                   real=real)
 

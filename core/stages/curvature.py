@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh.trisurf import vertex_normals
+from ..mesh.trisurf import face_vectors, vertex_normals
 
 __all__ = ["cotan_laplacian", "mean_curvature_stats", "mixed_areas", "surface_curvature",
            "taubin_smooth", "vertex_mean_curvature"]
@@ -43,7 +43,7 @@ def _clean(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    return 0.5 * np.linalg.norm(face_vectors(V, F), axis=1)
 
 
 def _cotangents(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

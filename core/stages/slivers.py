@@ -16,6 +16,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from .surftopo import surface_topology
+
 __all__ = ["SLIVER_TOL", "merge_slivers"]
 
 #: triangles below this fraction of the mean area are slivers
@@ -28,8 +30,6 @@ def merge_slivers(V: np.ndarray, F: np.ndarray, tol: float = SLIVER_TOL
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(V', F', kept)``: vertices and triangles with the slivers merged (module doc) and the
     indices into F of the triangles kept (F' = relabelled F[kept])."""
-    from .zeroset import surface_topology
-
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
     keep_all = np.arange(len(F))
