@@ -17,7 +17,7 @@ from typing import Any
 
 from ..mesh.tetmesh import MeshError
 from ..progress import Cancelled
-from .mpi_ranks import on_ranks
+from .mpi_ranks import error_line, on_ranks
 from .report import emit, spectrum_report, topology_summary
 from .sources import UsageError, open_source
 
@@ -123,6 +123,8 @@ def _character_args(args: argparse.Namespace) -> tuple[list, list]:
 #: the stage keys of the ``"timings"`` of ``spectrum``, ``surface`` and ``run`` (seconds; a
 #: stage that did not run is absent)
 STAGE_KEYS = ("load", "topology", "bundle", "assembly", "factorization", "eigensolve", "surface")
+#: the errors a command reports as one line (RuntimeError: a solver that did not converge)
+REPORTED = (MeshError, UsageError, ValueError, OSError, RuntimeError)
 
 
 def stage_timings(pipe: Any, load_seconds: float) -> dict:
@@ -456,8 +458,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # usage errors (one line, code 2) and --help (code 0)
         return int(exc.code or 0)
     if str(getattr(args, "solver", "")).startswith("slepc"):  # maybe one of several MPI ranks
-        return on_ranks(args, lambda: _serve(args), (MeshError, UsageError, ValueError, OSError,
-                                                     RuntimeError, MemoryError))
+        return on_ranks(args, lambda: _serve(args), (*REPORTED, MemoryError))
     return _serve(args)
 
 
@@ -473,12 +474,11 @@ def _serve(args: argparse.Namespace) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except (MeshError, UsageError, ValueError, OSError, RuntimeError) as exc:
-        # RuntimeError: a solver that did not converge, a topology self-check that failed
+    except REPORTED as exc:
         if isinstance(exc, Cancelled):
             print("flatbundle: cancelled", file=sys.stderr)
             return 130
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        msg = error_line(exc)
         detail = getattr(exc, "detail", "") or getattr(exc.__cause__, "detail", "")
         if detail and getattr(args, "verbose", False):
             msg += f" [{detail}]"

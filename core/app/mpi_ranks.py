@@ -47,8 +47,13 @@ def run_worker(args: argparse.Namespace, errors: tuple[type[BaseException], ...]
     try:
         args.func(args)
     except errors as exc:
-        return 2, (str(exc).splitlines() or [type(exc).__name__])[0]
+        return 2, error_line(exc)
     return 0, ""
+
+
+def error_line(exc: BaseException) -> str:
+    """The first line of an error's message, or its type's name when it has none."""
+    return (str(exc).splitlines() or [type(exc).__name__])[0]
 
 
 def agree(comm: Any, code: int, seconds: float | None) -> list[int] | None:

@@ -248,7 +248,7 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
         Vm, Fm = (maybe_remesh(V, F, resolution, name, notes) if first == "gmsh"
                   and remesh else (V, F))
         netgen = {**extra, "gmsh_optimize": "netgen"}
-        remeshed = first == "gmsh" and notes.get("surface_remeshed", False)
+        remeshed = notes.get("surface_remeshed", False)  # only maybe_remesh (gmsh) sets it
         d = _build(Vm, Fm, which, first, name, resolution, margin, use_cache,
                    netgen if remeshed else extra)
         if first == "gmsh":
