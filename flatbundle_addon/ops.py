@@ -153,6 +153,7 @@ def make_spec(context, action: str, workdir: str) -> tuple[dict, str]:
     name = source_name(settings, context)
     spec: dict = {"action": action, "order": int(settings.order), "k": int(settings.k),
                   "eigen": int(settings.eigen), "domain": settings.domain.lower(),
+                  "crossings": "resolve" if settings.resolve_crossings else "raw",
                   "holonomy": holonomy_of(settings, name),
                   "cut": bool(settings.show_cut) and action == "compute",
                   "cut_phi": float(settings.cut_phi),

@@ -52,6 +52,7 @@ def draw_settings(layout, settings, context) -> None:
     row = col.row(align=True)
     row.label(text="Surface from eigenfunction")
     row.prop(settings, "eigen", text="")
+    col.prop(settings, "resolve_crossings")
     row = col.row(align=True)
     tube, container = output_options(settings, context.active_object)  # only where it acts
     if tube:

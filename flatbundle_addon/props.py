@@ -117,8 +117,9 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
                ("preview", "Preview", "Coarse mesh for a quick, fairly faithful look"),
                ("default", "Default", "Optimized mesh of moderate size"),
                ("fine", "Fine", "Fine optimized mesh: slow"),
-               ("adaptive", "Adaptive", "Knot and link presets: a coarse mesh refined near "
-                "the zero surface and the tubes until its topology is stable"),
+               ("adaptive", "Adaptive", "Knot and link presets and mesh objects (gmsh): a "
+                "coarse mesh refined near the zero surface and the tubes until its topology "
+                "is stable"),
                ("custom", "Custom", "Use the relative edge length below")])
     edge_length: FloatProperty(
         name="Edge Length", default=0.05, min=0.005, max=0.5, precision=3, step=1,
@@ -141,6 +142,12 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
         name="Surface From Eigenfunction", default=0, min=0, max=99,
         description="Which eigenfunction's zero set becomes the surface: 0 is the lowest (the "
                     "eigen index)")
+    resolve_crossings: BoolProperty(
+        name="Resolve Crossings", default=True,
+        description="Where the zero set nearly crosses itself (a class flipping several loops "
+                    "is close to the union of their surfaces), decide each near-crossing one "
+                    "way, so the surface's topology does not change with the mesh; off: the "
+                    "plain zero set")
     show_tube: BoolProperty(
         name="Tube", default=True,
         description="Add the preset's knot or link tube (for a solid preset: its boundary) to "

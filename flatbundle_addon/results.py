@@ -103,6 +103,11 @@ def apply_result(context, name: str, spec: dict, summary: dict,
         msg = (f"Surface: Euler characteristic {settings.euler_characteristic}, "
                f"{settings.boundary_loops} boundary loop(s), "
                f"{'orientable' if settings.orientable else 'non-orientable'}.")
+        crossed = (summary.get("surface") or {}).get("crossings") or {}
+        if crossed.get("regions_resolved"):
+            raw = crossed.get("raw") or {}
+            msg += (f" {crossed['regions_resolved']} near-crossing(s) resolved (the plain zero "
+                    f"set: Euler characteristic {raw.get('euler_characteristic', '?')}).")
     msg = " ".join([msg, *notes])
     settings.status = msg
     return msg

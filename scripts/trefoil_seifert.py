@@ -94,6 +94,9 @@ def parse_args() -> argparse.Namespace:
                     help="nodal curve tube radius relative to the box diagonal")
     ap.add_argument("--eigen", type=int, default=None,
                     help="eigenfunction index (default: the preset's)")
+    ap.add_argument("--crossings", choices=("resolve", "raw"), default="resolve",
+                    help="near-crossings of the zero set decided one way (default) or the raw "
+                         "zero set (the panel's Resolve Crossings)")
     ap.add_argument("--with-surface", action="store_true",
                     help="with --phase: also show the zero surface of the real bundle (phase "
                          "1/2) see-through, for comparison")
@@ -410,6 +413,7 @@ def compute_and_render(args: argparse.Namespace, out: Path) -> dict:
     s.show_box = args.container == "show" or (args.container == "auto"
                                               and not preset_has_ball(args.preset))
     s.show_cut, s.cut_phi = args.cut, args.phi % 1.0
+    s.resolve_crossings = args.crossings == "resolve"
     t0 = time.perf_counter()
     stem = args.preset
     extra = []

@@ -104,7 +104,7 @@ def test_cli_adaptive_surface_and_errors(capsys, tmp_path):
     assert d["adaptive_converged"] and d["euler_characteristic"] == 0
     assert [r["round"] for r in d["adaptive_rounds"]] == list(range(1, len(d["adaptive_rounds"])
                                                                      + 1))
-    for argv, msg in [(["surface", "solid-torus"], "remeshes generated knot and link"),
+    for argv, msg in [(["surface", "solid-torus"], "remeshes link presets, curve files"),
                       (["surface", "trefoil", "--phases", "0.5"], "not of a --phases")]:
         assert main([*argv, "--resolution", "adaptive"]) == 2
         err = capsys.readouterr().err
@@ -160,12 +160,12 @@ def test_two_flip_class_is_close_to_the_product_of_the_one_flip_classes():
 
 @needs_gmsh
 def test_adaptive_stops_at_max_rounds_and_says_when_the_surface_did_not_settle():
-    """Hopf link, flip around A and B: the surface is near the crossing union Σ_A ∪ Σ_B, whose
-    χ depends on the mesh (it changed between the coarse mesh and the first refinement, −1 → 0,
-    while the tubes had 12 points per ring at coarse; 0, 0 with the level's 9). With no area
-    tolerance two rounds on different meshes never agree: the loop stops at max_rounds, the
-    report says the surface did not settle and lists the rounds' χ."""
-    src = adaptive_source("hopf-link", flip=["A", "B"], k=4, max_rounds=2, area_rtol=0.0)
+    """Hopf link, flip around A and B, raw zero sets: the surface is near the crossing union
+    Σ_A ∪ Σ_B, whose χ depends on the mesh. With no area tolerance two rounds on different
+    meshes never agree: the loop stops at max_rounds, the report says the surface did not
+    settle, lists the rounds' χ and points to --crossings resolve."""
+    src = adaptive_source("hopf-link", flip=["A", "B"], k=4, max_rounds=2, area_rtol=0.0,
+                          crossings="raw")
     rep = src.domain.info["adaptive"]
     assert len(rep["adaptive_rounds"]) == 2
     a, b = rep["adaptive_rounds"]
@@ -173,3 +173,4 @@ def test_adaptive_stops_at_max_rounds_and_says_when_the_surface_did_not_settle()
     assert not rep["adaptive_converged"] and not stable(b, a, 0.0)
     chis = f"χ {a['euler_characteristic']}, {b['euler_characteristic']}"
     assert f"did not settle in 2 rounds ({chis})" in rep["adaptive_note"]
+    assert "--crossings resolve" in rep["adaptive_note"]

@@ -93,9 +93,11 @@ def test_zero_sets_are_extracted_once_per_class_order_eigen_and_vector(ring, mon
     assert calls == [1, 1, 2] and s2 is not s1 and s3 is not s1
     vec = pipe.spectrum((1,), 1, 4).eigenvectors[:, 0]
     fresh = real(pipe.mesh, vec, pipe.bundle((1,)).psi(1), order=1)
-    assert np.array_equal(s1.vertices, fresh.vertices) and s1.topology() == fresh.topology()
+    top = {k: v for k, v in s1.topology().items() if k != "crossings"}
+    assert np.array_equal(s1.vertices, fresh.vertices) and top == fresh.topology()
+    assert s1.topology()["crossings"]["moved_nodes"] == 0  # nothing near-singular here
     # a new vector under the same key (as a larger k may give) is extracted again
-    pipe._zero_sets[((1,), 1, 0)] = (vec + 1.0, s1)
+    pipe._zero_sets[((1,), 1, 0, "resolve")] = (vec + 1.0, s1)
     assert pipe.surface((1,), 1, 4, 0) is not s1 and calls == [1, 1, 2, 1]
     c = pipe.character_section([0.5], None, 1, 4, 0)
     assert pipe.character_section([0.5], None, 1, 4, 0).surface is c.surface

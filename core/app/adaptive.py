@@ -10,17 +10,28 @@ given at the vertices of the current mesh by
 
 where h_cur is the current mesh's local edge length (mean at the vertex), d_Σ the distance to
 Σ (a KD-tree on its vertices and triangle centroids) and d_T the distance to the tubes (to the
-core curves minus the tube radius): each round makes the mesh REFINE × finer in a band one
-local edge length wide around Σ and the tubes (the tets Σ crosses), grading back to the
-current mesh elsewhere (gmsh also keeps the sizes its boundary triangles imply). The class is
-solved again. The loop stops when two successive rounds have the
-same surface topology (χ, boundary loops, components, orientability) and areas within
+core curves minus the tube radius; a surface file has no tubes: d = d_Σ): each round makes the
+mesh REFINE × finer in a band one local edge length wide around Σ and the tubes (the tets Σ
+crosses), grading back to the current mesh elsewhere (gmsh also keeps the sizes its boundary
+triangles imply). The class is solved again. The loop stops when two successive rounds have
+the same surface topology (χ, boundary loops, components, orientability) and areas within
 ``AREA_RTOL`` (relative), or after ``MAX_ROUNDS`` rounds.
 
-Only generated knot / link complements (presets of type ``link-complement`` and curve files)
-can be remeshed this way: their tubes and container are rebuilt by the mesher; a mesh file,
-a surface file or a glued manifold gets a one-line error. The rounds (tets, sizes, χ, …) are
-``Domain.info["adaptive"]`` = {"adaptive_rounds": [...], "adaptive_converged": bool, and
+What can be remeshed: generated knot / link complements (presets of type ``link-complement``
+and curve files), whose tubes (rebuilt with as many points per ring as the field's finest size
+asks) and container are rebuilt by gmsh, and surface files (``.obj .stl .ply .off``: the solid
+a clean surface bounds, or its complement in a box or a ball), by gmsh's fast path only (no
+fTetWild fallback; ``--mesher tetwild`` is an error). A surface file is checked and, when much
+finer than the start level, remeshed once (first round, :func:`..meshing.user_surfaces
+.maybe_remesh`); every later round meshes that same surface, subdivided at the start level as
+in the first round, so the rounds differ only by the size field — near ∂M the mesh cannot be
+finer than those boundary triangles. Its classes are named by the topology's own loops of one
+mesh, which are not the next mesh's: later rounds name them by the first round's loops (as
+polylines through tet and face barycentres), so ``--flip "loop 2"`` is one class in every
+round. A size-field mesh is cached under a key that holds the field (never the uniform
+level's). A mesh file or a glued manifold gets a one-line error. The rounds (tets; sizes: h_far the
+start level's, h_near the one asked for on Σ, h_sigma the one met, :func:`sigma_size`; χ, …)
+are ``Domain.info["adaptive"]`` = {"adaptive_rounds": [...], "adaptive_converged": bool, and
 "adaptive_note" when the rounds did not settle}, keys of the JSON reports of ``surface`` and
 ``run``.
 """
@@ -36,8 +47,9 @@ from typing import Any
 import numpy as np
 
 from ..mesh.domain import Domain
+from ..mesh.tetmesh import MeshError
 from ..stages.zeroset import TOPOLOGY_KEYS
-from .pipeline import Pipeline
+from .pipeline import Pipeline, check_crossings
 from .sources import Source, UsageError
 
 #: the first round's uniform level
@@ -67,6 +79,8 @@ class SolvedSource(Source):
             pipe.progress = kw["progress"]
         if kw.get("cancel") is not None:
             pipe.cancel = kw["cancel"]
+        if kw.get("crossings") is not None:
+            pipe.crossings = check_crossings(kw["crossings"])
         return pipe
 
 
@@ -151,25 +165,117 @@ def surface_samples(surface: Any) -> np.ndarray:
 
 
 def _remesher(arg: str, mesher: str | None, tube_radius: float | None, domain: str | None,
-              margin: float | None) -> tuple[Callable[[str, tuple | None], Source], Any]:
-    """``mesh(level, size_field) -> Source`` for a knot / link complement, and its preset."""
-    from ..mesh.surface_files import CURVE_SUFFIXES
+              margin: float | None, surface: tuple | None = None
+              ) -> tuple[Callable[[str, tuple | None], Source], Any]:
+    """``mesh(level, size_field) -> Source`` for a knot / link complement, a surface file or
+    the ``surface`` (V, F) named ``arg``, and the preset (or None)."""
+    from ..mesh.surface_files import CURVE_SUFFIXES, SURFACE_SUFFIXES, read_surface_file
     from .presets import build_preset_domain, list_presets, load_preset
 
     path = Path(arg)
+    if mesher == "tetwild":
+        raise UsageError("--resolution adaptive remeshes with gmsh's background size field: "
+                         "use --mesher gmsh or auto, not tetwild")
+    if surface is not None:
+        return _surface_remesher(*surface, arg, domain or "solid", margin), None
+    if path.suffix.lower() in SURFACE_SUFFIXES:
+        if not path.exists():
+            raise MeshError(f"surface file not found: {arg}")
+        if tube_radius is not None:
+            raise UsageError(f"--tube-radius applies to curve files ({', '.join(CURVE_SUFFIXES)}"
+                             f"), not to {arg!r}")
+        return _surface_remesher(*read_surface_file(path), path.stem, domain or "solid",
+                                 margin), None
     if path.suffix.lower() in CURVE_SUFFIXES and path.exists():
         from .sources import open_curves
 
         return (lambda level, sf: open_curves(path, level, domain or "box", margin, "gmsh",
                                               tube_radius, size_field=sf)), None
     if arg in [p.name for p in list_presets()]:
+        if domain is not None or margin is not None:
+            raise UsageError("--domain and --margin apply to surface and curve files, not to "
+                             f"the preset {arg!r}")
         preset = load_preset(arg)
         if preset.domain.get("type") == "link-complement":
             return (lambda level, sf: Source(build_preset_domain(
                 preset, resolution=level, size_field=sf), preset)), preset
-    raise UsageError(f"--resolution adaptive remeshes generated knot and link complements "
-                     f"(link presets, curve files), not {arg!r}: use coarse, preview, default "
-                     "or fine")
+    raise UsageError(f"--resolution adaptive remeshes link presets, curve files "
+                     f"({' '.join(CURVE_SUFFIXES)}) and surface files "
+                     f"({' '.join(SURFACE_SUFFIXES)}), not {arg!r}: use coarse, preview, "
+                     "default or fine")
+
+
+#: the first round's notes on the input surface, copied into the later rounds' info
+SURFACE_NOTES = ("flat_triangles_flipped", "remesh_reason", "surface_remeshed",
+                 "remesh_skipped", "input_triangles", "remeshed_triangles")
+
+
+def _surface_remesher(V: np.ndarray, F: np.ndarray, name: str, which: str,
+                      margin: float | None) -> Callable[[str, tuple | None], Source]:
+    """``mesh(level, size_field)`` for a surface (V, F) (the solid it bounds or its complement
+    in a box or a ball), by gmsh only (no fTetWild fallback: a failure is the user's error).
+    The first call checks the surface and remeshes it when it is much finer than the level
+    (:func:`..meshing.user_surfaces.maybe_remesh`); every later call meshes that same surface
+    (``domain.surfaces[0]``), so that the rounds differ only by the size field."""
+    from ..meshing.user_surfaces import DOMAINS as SURFACE_DOMAINS
+    from ..meshing.user_surfaces import surface_domain
+
+    if which not in SURFACE_DOMAINS:
+        raise UsageError(f"unknown --domain {which!r}: choose one of "
+                         f"{', '.join(SURFACE_DOMAINS)}")
+    kw = dict(name=name, margin=0.25 if margin is None else margin, mesher="gmsh")
+    first: dict = {}
+
+    def mesh(level: str, sf: tuple | None) -> Source:
+        if not first:
+            d = _gmsh_only(lambda: surface_domain(V, F, which, resolution=level,
+                                                  size_field=sf, **kw))
+            first.update(surface=d.surfaces[0], remeshed=bool(d.info.get("surface_remeshed")),
+                         notes={k: d.info[k] for k in SURFACE_NOTES if k in d.info})
+            return Source(d)
+        d = _gmsh_only(lambda: surface_domain(*first["surface"], which, resolution=level,
+                                              size_field=sf, remesh=False,
+                                              remeshed=first["remeshed"], **kw))
+        d.info.update(first["notes"])
+        return Source(d)
+
+    return mesh
+
+
+def _gmsh_only(make: Callable[[], Domain]) -> Domain:
+    """``make()``, with a gmsh failure's message (one line) saying why fTetWild did not take
+    over (an adaptive round meshes with gmsh only); other errors (the surface's checks) as
+    they are."""
+    try:
+        return make()
+    except MeshError as exc:
+        line = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if "gmsh" not in line.lower():
+            raise
+        raise MeshError(f"{line} (--resolution adaptive meshes with gmsh only; a uniform "
+                        "--resolution falls back to fTetWild)",
+                        detail=getattr(exc, "detail", "")) from exc
+
+
+def _named_loops(src: Source, pipe: Pipeline) -> tuple[list[np.ndarray], list[str]]:
+    """The first round's loops as polylines and their names, for a domain that names none (a
+    surface file): the topology's own dual loops of one mesh are not those of the next, so
+    the later rounds name their classes by these (:func:`..stages.loops.loop_polyline`,
+    through tet and face barycentres: inside the domain, which every round meshes alike)."""
+    from ..stages.loops import loop_polyline
+
+    if src.domain.loops or not pipe.basis.n:
+        return [], []
+    basis = pipe.basis
+    return ([loop_polyline(pipe.mesh, lp) for lp in basis.loops], list(basis.loop_names))
+
+
+def sigma_size(surf: Any, top: dict | None = None) -> float:
+    """√(area / triangles) of the zero surface Σ: its triangles are cut from the tets Σ
+    crosses, so this is the mesh size on Σ as meshed (``h_near`` is the size asked for)."""
+    top = surf.topology() if top is None else top
+    n = len(surf.triangles)
+    return float(np.sqrt(top["area"] / n)) if n else float("nan")
 
 
 def _round_row(r: int, src: Source, surf: Any, spec: Any, eigen: int, h_near: float,
@@ -177,7 +283,8 @@ def _round_row(r: int, src: Source, surf: Any, spec: Any, eigen: int, h_near: fl
     top = surf.topology()
     mesh = src.domain.mesh
     return {"round": r, "tets": int(mesh.n_tets), "vertices": int(mesh.n_vertices),
-            "h_near": float(h_near), "h_far": float(h_far), "critical_tets": int(n_crit),
+            "h_near": float(h_near), "h_far": float(h_far), "h_sigma": sigma_size(surf, top),
+            "critical_tets": int(n_crit),
             **{k: top[k] for k in TOPOLOGY_KEYS}, "area": float(top["area"]),
             "eigenvalue": float(spec.eigenvalues[eigen]), "seconds": round(seconds, 3)}
 
@@ -194,11 +301,14 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
                     max_rounds: int = MAX_ROUNDS, area_rtol: float = AREA_RTOL,
                     mesher: str | None = None, tube_radius: float | None = None,
                     domain: str | None = None, margin: float | None = None,
-                    progress: Any = None) -> SolvedSource:
+                    progress: Any = None, crossings: str = "resolve",
+                    surface: tuple[np.ndarray, np.ndarray] | None = None) -> SolvedSource:
     """Mesh, solve, remesh near the zero surface and the tubes, solve again… (module doc);
     returns the last round's source with its solved pipeline, the rounds in
-    ``domain.info["adaptive"]`` (module doc)."""
-    mesh_at, preset = _remesher(arg, mesher, tube_radius, domain, margin)
+    ``domain.info["adaptive"]`` (module doc). ``crossings``: the zero surfaces that are
+    compared and refined towards (``Pipeline.crossings``). ``surface``: (V, F) of a surface
+    named ``arg`` (the Blender job's mesh object) instead of a file or a preset."""
+    mesh_at, preset = _remesher(arg, mesher, tube_radius, domain, margin, surface)
     order = int(order or (preset.order if preset else 1))
     eigen = int((preset.eigen_index if preset else 0) if eigen is None else eigen)
     k = max(int(k or (preset.k if preset else 10)), eigen + 1)
@@ -206,12 +316,19 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
     field = None
     h_far = h_near = float("nan")
     converged = False
+    loops: list[np.ndarray] = []
+    names: list[str] = []
     for r in range(max(1, int(max_rounds))):
         t0 = time.perf_counter()
         if progress:
             progress(f"adaptive round {r + 1}", r / max_rounds)
         src = mesh_at(start, field)
-        pipe = src.pipeline(solver=solver)
+        if loops:  # name the classes as in the first round (a surface file's own loops)
+            src = Source(Domain(**{**src.domain.__dict__, "loops": loops,
+                                   "component_names": names}), src.preset)
+        pipe = src.pipeline(solver=solver, crossings=crossings)
+        if r == 0:
+            loops, names = _named_loops(src, pipe)
         h = pipe.resolve(holonomy, flip)
         spec = pipe.spectrum(h, order, k)
         surf = pipe.surface(h, order, k, eigen)
@@ -230,8 +347,8 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
             break
         if r + 1 == max_rounds:
             break
-        sizes = size_field(d.mesh, samples, list(d.curves), float(d.tube_radius),
-                           h_cur=h_cur)
+        sizes = size_field(d.mesh, samples, list(d.curves or []),
+                           float(d.tube_radius or 0.0), h_cur=h_cur)
         h_near = surface_size(d.mesh, samples, sizes, near)
         field = (d.mesh.points, d.mesh.tets, sizes)
     d = src.domain
@@ -242,7 +359,9 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
             f"the zero surface did not settle in {len(rows)} rounds (χ {chis}): it is near a "
             "singular set (sheets that nearly cross, e.g. a class flipping several components, "
             "whose eigenfunction is close to the product of theirs), so its topology is "
-            "decided by small values of f; read χ with care")
+            "decided by small values of f; read χ with care"
+            + ("; --crossings resolve decides the near-crossings one way" if crossings == "raw"
+               else ""))
     info = {**d.info, "adaptive": rep}
     return SolvedSource(Domain(**{**d.__dict__, "info": info}), src.preset, solved=pipe)
 
@@ -257,4 +376,4 @@ def open_adaptive(args: Any, arg: str, holonomy: list[int] | None,
                            getattr(args, "k", None), getattr(args, "eigen", None),
                            solver=getattr(args, "solver", "auto"), mesher=args.mesher,
                            tube_radius=args.tube_radius, domain=args.domain,
-                           margin=args.margin)
+                           margin=args.margin, crossings=getattr(args, "crossings", "resolve"))

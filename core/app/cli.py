@@ -122,7 +122,8 @@ def _character_args(args: argparse.Namespace) -> tuple[list, list]:
 
 #: the stage keys of the ``"timings"`` of ``spectrum``, ``surface`` and ``run`` (seconds; a
 #: stage that did not run is absent)
-STAGE_KEYS = ("load", "topology", "bundle", "assembly", "factorization", "eigensolve", "surface")
+STAGE_KEYS = ("load", "topology", "bundle", "assembly", "factorization", "eigensolve", "surface",
+              "crossings")
 #: the errors a command reports as one line (RuntimeError: a solver that did not converge)
 REPORTED = (MeshError, UsageError, ValueError, OSError, RuntimeError)
 
@@ -138,7 +139,7 @@ def cmd_spectrum(args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
     src = _open(args, args.mesh)
     t_load = time.perf_counter() - t0
-    pipe = src.pipeline(solver=args.solver)
+    pipe = src.pipeline(solver=args.solver, crossings=getattr(args, "crossings", "resolve"))
     if args.phases is not None or args.roots is not None:
         free, roots = _character_args(args)
         spec = pipe.character_spectrum(free, roots, args.order, args.k)
@@ -170,7 +171,7 @@ def cmd_surface(args: argparse.Namespace) -> dict:
     t0 = time.perf_counter()
     src = _open(args, args.mesh)
     t_load = time.perf_counter() - t0
-    pipe = src.pipeline(solver=args.solver)
+    pipe = src.pipeline(solver=args.solver, crossings=getattr(args, "crossings", "resolve"))
     if args.cocycle_out and (args.phases is not None or args.roots is not None):
         raise UsageError("--cocycle-out writes a Z2 class's cocycle: give it without --phases "
                          "/ --roots")
@@ -242,7 +243,7 @@ def cmd_sweep(args: argparse.Namespace) -> dict:
         raise UsageError(f"--phase-range takes two numbers a,b, got {args.phase_range!r}")
     t0 = time.perf_counter()
     src = _open(args, args.mesh)
-    pipe = src.pipeline(solver=args.solver)
+    pipe = src.pipeline(solver=args.solver, crossings=getattr(args, "crossings", "resolve"))
     out = phase_sweep(pipe, rng[0], rng[1], args.steps, args.generator,
                       _numbers(args.phases, float, "--phases"),
                       _numbers(args.roots, int, "--roots"), args.order, args.k, args.eigen,
@@ -306,10 +307,12 @@ def cmd_run(args: argparse.Namespace) -> dict:
                       holonomy=_ints(args.holonomy, "--holonomy"), flip=_names(args.flip),
                       solver=args.solver, domain=args.domain, margin=args.margin,
                       mesher=args.mesher, tube_radius=args.tube_radius,
-                      write=not getattr(args, "no_write", False))
+                      write=not getattr(args, "no_write", False), crossings=args.crossings)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .pipeline import CROSSINGS
+
     p = _Parser(prog="flatbundle",
                 description="Laplacians on flat line bundles over 3-manifolds: topology, "
                             "spectra and spanning surfaces from tetrahedral meshes.")
@@ -322,8 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "name")
         sp.add_argument("--resolution", default=None,
                         help="mesh resolution for presets and surface files (coarse, preview, "
-                             "default, fine; adaptive: refined near the zero surface, for knot "
-                             "and link complements)")
+                             "default, fine; adaptive: refined near the zero surface by gmsh, for "
+                             "link presets, curve files and surface files)")
         sp.add_argument("--domain", default=None, choices=("solid", "box", "ball"),
                         help="surface files: the solid it bounds (default), or its complement "
                              "in a box or a ball; curve files: box (default) or ball")
@@ -358,6 +361,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "k <= 10), superlu-nd, lobpcg-p1 (P2: LOBPCG, P1 coarse space; ~4x "
                              "less memory than the P2 factor), lobpcg-amg (pyamg), slepc / "
                              "slepc-iterative (PETSc/SLEPc under mpirun, .venv-mpi)")
+        sp.add_argument("--crossings", default="resolve", choices=CROSSINGS,
+                        help="resolve (default): where the zero set nearly crosses itself, "
+                             "decide each near-crossing one way (the raw zero set's topology "
+                             "there changes with the mesh; JSON 'crossings' says what was "
+                             "done); raw: the plain zero set")
 
     sp = sub.add_parser("info", help="topology: Betti numbers, H_1 with torsion, Z2 classes")
     common(sp)

@@ -21,6 +21,7 @@ The spec (all keys but ``source`` optional)::
              | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
      "domain": "solid" | "box" | "ball", "resolution": float | null,
      "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null,
+     "crossings": "resolve" | "raw",  # near-crossings of the zero set decided (default) or not
      "cut": false,  # compute: also the harmonic cut of the class (paper §10.3)
      "cut_phi": 0.5,  # the cut's level φ (mod 1)
      "cocycle": false,  # compute: also the class's cocycle (its triangles, paper Fig. 5)
@@ -49,7 +50,7 @@ import numpy as np
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.curvature import surface_curvature
-from .pipeline import Pipeline
+from .pipeline import CROSSINGS, Pipeline
 from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summary
 from .sources import Source, UsageError, source_from_spec
 
@@ -168,6 +169,10 @@ def run_job(spec: dict, progress: Progress | None = None,
                 raise JobError(
                     "This domain has H^1(M; Z2) = 0, so it carries no nontrivial real line "
                     "bundle and the trivial ground state (a constant) has no zero surface.")
+            mode = spec.get("crossings", "resolve")
+            if mode not in CROSSINGS:
+                raise JobError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}.")
+            pipe.crossings = mode
             result = pipe.run(spec.get("holonomy"), order=int(spec.get("order", 1)),
                               k=int(spec.get("k", 10)), eigen=int(spec.get("eigen", 0)))
             summary["holonomy"] = list(result.holonomy)

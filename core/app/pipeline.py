@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -28,6 +27,10 @@ from ..mesh.tetmesh import MeshError, TetMesh
 from ..progress import CancelCheck, Cancelled, Progress, never_cancel, no_progress
 from ..stages.bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2_phase
 from ..stages.naming import ClassBasis, NamingError
+from .results import CharacterSection, PipelineResult, flipped_loops
+
+__all__ = ["CROSSINGS", "CharacterSection", "Pipeline", "PipelineResult", "check_crossings",
+           "flipped_loops", "run_pipeline"]
 
 Class = tuple[int, ...]
 
@@ -38,96 +41,38 @@ MULTIPLICITY_RTOL = 1e-6
 MAX_CHARACTERS = 4
 #: zero sets (surfaces, nodal curves) a Pipeline keeps, the least recently made dropped first
 MAX_SURFACES = 8
+#: the zero surfaces a Pipeline makes (``Pipeline.crossings``; ``--crossings`` on the CLI)
+CROSSINGS = ("resolve", "raw")
 
 
-@dataclass
-class CharacterSection:
-    """Eigenfunction ``eigen`` of a character's Laplacian and its zero set: ``curves`` (a
-    complex bundle) or ``surface`` (a real one). ``multiplicity`` > 1: the eigenvalue is
-    degenerate and this is one vector of its eigenspace, whose nodal sets differ."""
-
-    spectrum: Any
-    bundle: Bundle
-    eigen: int
-    vector: np.ndarray
-    multiplicity: int = 1
-    curves: Any = None
-    surface: Any = None
-
-    @property
-    def degenerate(self) -> bool:
-        return self.multiplicity > 1
-
-    def note(self) -> str | None:
-        if not self.degenerate:
-            return None
-        lam = float(self.spectrum.eigenvalues[self.eigen])
-        return (f"eigenvalue {lam:.6g} has multiplicity {self.multiplicity}: the zero set of a "
-                "degenerate eigenspace is not determined (this is the zero set of one "
-                "eigenvector of it)")
-
-
-@dataclass
-class PipelineResult:
-    """Everything one run produced; :meth:`report` is the JSON-able summary."""
-
-    mesh: TetMesh
-    topology: Any
-    basis: ClassBasis
-    holonomy: Class
-    bundle: Bundle
-    spectrum: Any
-    eigen: int
-    surface: Any = None
-    timings: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def eigenvalues(self) -> np.ndarray:
-        return self.spectrum.eigenvalues
-
-    @property
-    def class_name(self) -> str:
-        return self.basis.name_of(self.holonomy)
-
-    def report(self) -> dict:
-        from ..stages.curvature import surface_curvature
-        from .report import spectrum_report, topology_summary
-
-        rep = {"mesh": self.mesh.summary(),
-               "topology": topology_summary(self.mesh, self.topology, self.basis),
-               "holonomy": list(self.holonomy), "class": self.class_name,
-               "flip": flipped_loops(self.basis, self.holonomy),
-               **spectrum_report(self.spectrum, self.eigen),
-               "timings": {k: round(v, 4) for k, v in self.timings.items()}}
-        if self.surface is not None:
-            rep["surface"] = {**self.surface.topology(), **surface_curvature(self.surface)}
-        return rep
-
-
-def flipped_loops(basis: ClassBasis, h: Class) -> list[str]:
-    """Names of the loops around which the class h has holonomy −1."""
-    if basis.holonomy.shape[1] == 0:
-        return []
-    t = (np.asarray(h, dtype=np.int64) @ basis.holonomy.astype(np.int64)) % 2
-    return [basis.loop_names[j] for j in np.flatnonzero(t)]
+def check_crossings(mode: str) -> str:
+    """``mode`` if it is one of :data:`CROSSINGS`, else a ValueError that names them."""
+    if mode not in CROSSINGS:
+        raise ValueError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}")
+    return mode
 
 
 class Pipeline:
     """Runs the stages on one domain and keeps their results between queries.
 
+    ``crossings``: ``"resolve"`` (default) makes each zero surface that of the eigenfunction
+    with its near-crossings decided one way (:mod:`..stages.crossings`), ``"raw"`` keeps the
+    plain zero set; a surface made under one mode is cached apart from the other.
     ``default_flip``: the class a query without ``holonomy``/``flip`` means — loop names (a
     preset's ``[bundle] flip``), ``"all"`` (every generator, the default) or ``"none"``.
     """
 
     def __init__(self, domain: Domain | TetMesh, progress: Progress | None = None,
                  cancel: CancelCheck | None = None, solver: str = "auto",
-                 default_flip: tuple[str, ...] | list[str] | str = "all") -> None:
+                 default_flip: tuple[str, ...] | list[str] | str = "all",
+                 crossings: str = "resolve") -> None:
         self.domain = domain if isinstance(domain, Domain) else Domain.of_mesh(domain)
         self.mesh = self.domain.mesh
         self.solver = solver
         self.progress = progress or no_progress
         self.cancel = cancel or never_cancel
         self.default_flip = default_flip
+        self.crossings = check_crossings(crossings)
         self._bundles: dict[Class, Bundle] = {}
         self._problems: dict[tuple, Any] = {}
         self._zero_sets: dict[tuple, tuple[np.ndarray, Any]] = {}
@@ -383,13 +328,17 @@ class Pipeline:
         return CharacterSection(spec, b, eigen, vec, mult, curves=nc)
 
     # ------------------------------------------------------------------ stage 5
-    def surface(self, h: Class, order: int = 1, k: int = 10, eigen: int = 0) -> Any:
-        """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations
-        (extracted once per class, order and eigen index while the eigenvector is the same;
-        shared and read-only: see :meth:`_zero_set`)."""
+    def surface(self, h: Class, order: int = 1, k: int = 10, eigen: int = 0,
+                crossings: str | None = None) -> Any:
+        """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations,
+        with its near-crossings resolved unless ``crossings`` (default
+        :attr:`crossings`) is ``"raw"`` (:meth:`_resolved`). Extracted once per class,
+        order, eigen index and mode while the eigenvector is the same; shared and
+        read-only: see :meth:`_zero_set`."""
         from ..stages.zeroset import zero_surface
 
         h = tuple(int(x) for x in h)
+        mode = check_crossings(self.crossings if crossings is None else crossings)
         spec = self.spectrum(h, order, max(int(k), int(eigen) + 1))
         if not 0 <= eigen < len(spec.eigenvalues):
             raise ValueError(f"eigen index {eigen} is out of range: {len(spec.eigenvalues)} "
@@ -407,8 +356,46 @@ class Pipeline:
                 "piece) and has no zero set: choose a nontrivial class (--flip / --holonomy) "
                 "or a higher --eigen")
         vec = np.asarray(spec.eigenvectors[:, eigen])
-        return self._zero_set((h, int(order), int(eigen)), vec, lambda: self._timed(
-            "surface", lambda: zero_surface(self.mesh, vec, b.psi(order), order=order)))
+        if mode == "raw":
+            return self._zero_set((h, int(order), int(eigen)), vec, lambda: self._timed(
+                "surface", lambda: zero_surface(self.mesh, vec, b.psi(order), order=order)))
+        return self._zero_set((h, int(order), int(eigen), mode), vec,
+                              lambda: self._resolved(h, order, k, eigen, vec))
+
+    def _resolved(self, h: Class, order: int, k: int, eigen: int, vec: np.ndarray) -> Any:
+        """The zero set of ``vec`` with its near-crossings decided
+        (:func:`..stages.crossings.resolve_section`; the factors, solved only when asked for,
+        are the generators' lowest eigenfunctions when ``vec`` is the lowest of a class that
+        flips several). Its topology gains ``crossings``: what was done, and the raw zero
+        set's χ, loops, components and orientability when a node changed side."""
+        from ..stages.crossings import resolve_section
+        from ..stages.surftopo import TOPOLOGY_KEYS
+        from ..stages.zeroset import zero_surface
+
+        psi = self.bundle(h).psi(order)
+        gens = [i for i, x in enumerate(h) if x] if eigen == 0 else []
+        classes = [self.generator_class(i) for i in gens] if len(gens) >= 2 else []
+        solves = [0.0]  # the factors' solves are timed by their own stages
+
+        def factors() -> list:
+            t0 = time.perf_counter()
+            out = [(self.spectrum(c, order, k).eigenvectors[:, 0], self.bundle(c).psi(order))
+                   for c in classes]
+            solves[0] += time.perf_counter() - t0
+            return out
+
+        self._check()
+        t0 = time.perf_counter()
+        res, info = resolve_section(self.mesh, vec, psi, order, factors if classes else None)
+        self.timings["crossings"] = (self.timings.get("crossings", 0.0)
+                                     + time.perf_counter() - t0 - solves[0])
+        if res.moved_nodes:
+            raw = self.surface(h, order, k, eigen, crossings="raw").topology()
+            info["raw"] = {key: raw[key] for key in TOPOLOGY_KEYS}
+        surf = self._timed("surface", lambda: zero_surface(
+            self.mesh, res.values if res.moved_nodes else vec, psi, order=order))
+        surf.crossings = info
+        return surf
 
     def cut(self, h: Class, phi: float = 0.5) -> tuple[Any, Any]:
         """The harmonic cut {u ≡ φ mod 1} of the class h (§10.3): (surface, potential).

@@ -28,7 +28,7 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
                progress: Progress | None = None, solver: str = "auto",
                domain: str | None = None, margin: float | None = None,
                mesher: str | None = None, tube_radius: float | None = None,
-               write: bool = True) -> dict:
+               write: bool = True, crossings: str = "resolve") -> dict:
     """Run ``name`` end to end and write its outputs into ``out``; returns the report.
     ``write=False``: compute only (a non-root MPI rank of ``--solver slepc``)."""
     from ..mesh.files import save_mesh
@@ -43,7 +43,7 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
 
         src = adaptive_source(name, holonomy, flip, order, k, eigen, solver=solver,
                               mesher=mesher, tube_radius=tube_radius, domain=domain,
-                              margin=margin, progress=progress)
+                              margin=margin, progress=progress, crossings=crossings)
     else:
         src = open_source(name, resolution, domain=domain, margin=margin, mesher=mesher,
                           tube_radius=tube_radius)
@@ -52,7 +52,7 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
     order = order or (preset.order if preset else 1)
     k = k or (preset.k if preset else 10)
     eigen = (preset.eigen_index if preset else 0) if eigen is None else eigen
-    pipe = src.pipeline(progress=progress, solver=solver)
+    pipe = src.pipeline(progress=progress, solver=solver, crossings=crossings)
     result = pipe.run(holonomy, order, max(k, eigen + 1), eigen, flip=flip)
     rep = result.report()
     out = Path(out)

@@ -160,21 +160,26 @@ def source_from_spec(spec: dict) -> Source:
     (an .npz with vertices, triangles), "name"}`` with ``spec["domain"]`` solid | box | ball,
     ``{"kind": "curves", "path", "name", "names", "tube_radius"}`` (a knot or link: box |
     ball) or ``{"kind": "mesh", "path"}``; ``spec["resolution"]``: a level name, an edge-length dict
-    or None (the preset's own); ``"adaptive"`` (presets of knot and link complements) meshes,
-    solves ``spec["holonomy"]`` and remeshes near its zero surface (:mod:`.adaptive`)."""
-    import numpy as np
+    or None (the preset's own); ``"adaptive"`` (presets of knot and link complements, surfaces)
+    meshes, solves ``spec["holonomy"]`` and remeshes near its zero surface (:mod:`.adaptive`)."""
 
     source = spec.get("source") or {}
     kind = source.get("kind")
     resolution = spec.get("resolution")
     if resolution == "adaptive":  # the mesh follows the class's zero surface (.adaptive)
-        if kind != "preset":
-            raise UsageError("Adaptive resolution needs a knot or link preset: choose another "
-                             "resolution for a surface or a mesh file.")
         from .adaptive import adaptive_source
 
-        return adaptive_source(str(source.get("name")), spec.get("holonomy"), None,
-                               spec.get("order"), spec.get("k"), spec.get("eigen"))
+        common = (spec.get("holonomy"), None, spec.get("order"), spec.get("k"),
+                  spec.get("eigen"))
+        crossings = spec.get("crossings") or "resolve"
+        if kind == "preset":
+            return adaptive_source(str(source.get("name")), *common, crossings=crossings)
+        if kind == "surface":
+            return adaptive_source(str(source.get("name") or "surface"), *common,
+                                   mesher=spec.get("mesher"), domain=_spec_domain(spec),
+                                   crossings=crossings, surface=_spec_surface(source))
+        raise UsageError("Adaptive resolution remeshes a knot or link preset or a surface: "
+                         "choose another resolution for a curve or a mesh file.")
     if kind == "preset":
         from .presets import PresetError, build_preset_domain, load_preset
 
@@ -186,13 +191,8 @@ def source_from_spec(spec: dict) -> Source:
     if kind == "surface":
         from ..meshing.user_surfaces import surface_domain
 
-        with np.load(source["path"]) as data:
-            v = np.asarray(data["vertices"], dtype=np.float64)
-            f = np.asarray(data["triangles"], dtype=np.int64)
-        which = spec.get("domain", "box")
-        if which not in DOMAINS:
-            raise UsageError(f"Unknown domain {which!r}: choose one of {', '.join(DOMAINS)}.")
-        return Source(surface_domain(v, f, which, resolution=resolution,
+        v, f = _spec_surface(source)
+        return Source(surface_domain(v, f, _spec_domain(spec), resolution=resolution,
                                      name=str(source.get("name") or "surface"),
                                      mesher=spec.get("mesher") or "auto"))
     if kind == "curves":
@@ -203,6 +203,22 @@ def source_from_spec(spec: dict) -> Source:
         return Source(Domain.of_mesh(load_mesh(source["path"])))
     raise UsageError("The job names no source: give a preset, a surface, curves or a mesh "
                      "file.")
+
+
+def _spec_surface(source: dict):
+    """(V, F) of a job's surface: an .npz with ``vertices`` and ``triangles``."""
+    import numpy as np
+
+    with np.load(source["path"]) as data:
+        return (np.asarray(data["vertices"], dtype=np.float64),
+                np.asarray(data["triangles"], dtype=np.int64))
+
+
+def _spec_domain(spec: dict) -> str:
+    which = spec.get("domain", "box")
+    if which not in DOMAINS:
+        raise UsageError(f"Unknown domain {which!r}: choose one of {', '.join(DOMAINS)}.")
+    return which
 
 
 def _curves_from_spec(spec: dict, source: dict, resolution) -> Source:

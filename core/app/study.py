@@ -13,7 +13,10 @@ Row format (one dict per preset × resolution × order × class; the JSON file i
     euler_characteristic, boundary_loops, components, orientable, area, lambda0
     (the eigenvalue of the chosen eigenfunction, 0-based index eigen_index: λ0 for every link
     preset), product_corr (a class flipping several generators: :func:`product_correlation`;
-    else None), seconds, rounds (adaptive: number of rounds; else 0), converged (adaptive: the last
+    else None), crossings_resolved (near-crossing regions the surface decided:
+    ``stages.crossings``), raw_euler_characteristic, raw_boundary_loops, raw_components,
+    raw_orientable (the plain zero set's topology: the same as the surface's when nothing was
+    resolved), seconds, rounds (adaptive: number of rounds; else 0), converged (adaptive: the last
     two rounds agreed), error ("" or the one-line reason a row has no surface)
 
 ``summary``: one dict per preset × order × class with ``reference`` (the finest uniform level
@@ -43,7 +46,9 @@ STUDY_PRESETS = ("hopf-link", "whitehead-link", "borromean-rings", "torus-link-2
                  "figure-eight", "cinquefoil", "knot-5-2")
 COLUMNS = ("preset", "resolution", "order", "class", "holonomy", "tets", "vertices", "dofs",
            "euler_characteristic", "boundary_loops", "components", "orientable", "area",
-           "lambda0", "product_corr", "seconds", "rounds", "converged", "error")
+           "lambda0", "product_corr", "crossings_resolved", "raw_euler_characteristic",
+           "raw_boundary_loops", "raw_components", "raw_orientable", "seconds", "rounds",
+           "converged", "error")
 LEVEL_ORDER = ("coarse", "preview", "default", "fine")
 
 
@@ -64,31 +69,31 @@ def product_correlation(pipe: Any, h: tuple[int, ...], order: int, k: int, eigen
     Π ψ_{e_i}, so the product of sections of L_{e_i} is a section of L_h). Near 1 the zero
     set of f_h is close to ∪ Σ_{e_i}, which is singular where the Σ_{e_i} cross: its topology
     is then decided by the small remainder and changes with the mesh."""
+    from ..stages.crossings import product_fit
+
     gens = [i for i, x in enumerate(h) if x]
     if len(gens) < 2:
         return None
-    mesh = pipe.mesh
-    T = np.asarray(mesh.tets, np.int64)
 
-    def local(c: tuple[int, ...]) -> np.ndarray:
-        v = np.real(np.asarray(pipe.spectrum(c, order, k).eigenvectors[:, eigen]))
-        return v[: mesh.n_vertices][T] * np.sign(np.real(pipe.bundle(c).psi(order))[:, :4])
+    def section(c: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        return pipe.spectrum(c, order, k).eigenvectors[:, eigen], pipe.bundle(c).psi(order)
 
-    prod = np.prod([local(tuple(int(j == i) for j in range(len(h)))) for i in gens], axis=0)
-    f = local(tuple(h))
-    w = np.asarray(mesh.euclidean_volumes)[:, None]
-    return float(abs((w * prod * f).sum()) / np.sqrt((w * prod**2).sum() * (w * f**2).sum()))
+    units = [tuple(int(j == i) for j in range(len(h))) for i in gens]
+    return product_fit(pipe.mesh, *section(tuple(h)), [section(u) for u in units])[0]
 
 
 def _row(preset: str, level: str, order: int, name: str, h: tuple, mesh: Any, spec: Any,
          surf: Any, eigen: int, seconds: float, **extra: Any) -> dict:
     top = surf.topology()
+    raw = (top.get("crossings") or {}).get("raw") or top
     return {"preset": preset, "resolution": level, "order": int(order), "class": name,
             "holonomy": ",".join(map(str, h)), "tets": int(mesh.n_tets),
             "vertices": int(mesh.n_vertices), "dofs": int(spec.eigenvectors.shape[0]),
             **{k: top[k] for k in TOPOLOGY_KEYS}, "area": float(top["area"]),
             "lambda0": float(spec.eigenvalues[eigen]), "seconds": round(seconds, 3),
-            "product_corr": None, "rounds": 0, "converged": True, "error": "", **extra}
+            "product_corr": None, "rounds": 0, "converged": True, "error": "",
+            "crossings_resolved": int((top.get("crossings") or {}).get("regions_resolved", 0)),
+            **{f"raw_{k}": raw[k] for k in TOPOLOGY_KEYS}, **extra}
 
 
 def _error_row(preset: str, level: str, order: int, name: str, h: tuple, exc: Exception) -> dict:
@@ -208,7 +213,9 @@ def format_row(r: dict) -> str:
             f"{r['tets']:>8} {r['euler_characteristic']:>4} {r['boundary_loops']:>5} "
             f"{r['components']:>5} {orient:>6} {r['area']:>9.4f} {r['lambda0']:>10.6f}"
             f" {r['seconds']:>7.1f}{extra}"
-            + (f"  corr(f, prod) {r['product_corr']:.4f}" if r.get("product_corr") else ""))
+            + (f"  corr(f, prod) {r['product_corr']:.4f}" if r.get("product_corr") else "")
+            + (f"  raw chi {r['raw_euler_characteristic']}"
+               f"{'' if r['raw_orientable'] else ' no'}" if r.get("crossings_resolved") else ""))
 
 
 HEADER = (f"{'preset':<16}{'class':<8}{'P':<3}{'level':<9}{'tets':>8} {'chi':>4} {'loops':>5} "

@@ -303,10 +303,11 @@ def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = N
                  use_cache: bool = True, name: str = "solid",
                  loops: Sequence[np.ndarray] = (), component_names: Sequence[str] = (),
                  mesher: str | None = "tetwild", gmsh_optimize: str | None = None,
-                 **overrides) -> Domain:
+                 size_field: tuple | None = None, **overrides) -> Domain:
     """The solid bounded by a closed, outward oriented surface (V, F); ``mesher`` ``tetwild``
     (default: any user surface), ``gmsh`` (a clean, connected surface) or ``auto``;
-    ``gmsh_optimize`` replaces gmsh's optimizer of ``USER_GMSH_OPTIONS`` (``netgen``)."""
+    ``gmsh_optimize`` replaces gmsh's optimizer of ``USER_GMSH_OPTIONS`` (``netgen``);
+    ``size_field``: gmsh's background size field (as for :func:`_complement`)."""
     V = np.asarray(V, float)
     F = np.asarray(F, np.int64)
     what = f"the surface of {name!r}"
@@ -326,7 +327,9 @@ def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = N
 
         mesh, info, vol = _finish_gmsh(
             lambda h: ((V, F) if h is None else refine_surface(V, F, h), [], None), nb, vol,
-            params, use_cache, name, user_gmsh_options(gmsh_optimize))
+            params, use_cache, name, user_gmsh_options(gmsh_optimize), size_field)
+    elif size_field is not None:
+        raise MeshError("a size field needs the gmsh mesher (mesher='gmsh')")
     else:
         mesh, info = _finish(V, F, nb, vol, params, use_cache, name)
         info["mesher"] = "tetwild"

@@ -219,18 +219,26 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
                    resolution: str | dict | None = None, margin: float = 0.25,
                    mesher: str | None = "auto", name: str = "surface", use_cache: bool = True,
                    loops: Sequence[np.ndarray] = (), component_names: Sequence[str] = (),
-                   remesh: bool = True) -> Domain:
+                   remesh: bool = True, remeshed: bool = False,
+                   size_field: tuple | None = None) -> Domain:
     """The solid bounded by (V, F) (``which="solid"``) or its complement in a box or a ball
     (grown by ``margin`` × the largest side / the farthest vertex). ``mesher``: ``auto`` (gmsh
     for a clean surface, fTetWild when gmsh is missing or fails), ``gmsh`` or ``tetwild``;
     with gmsh, a surface much finer than the resolution is remeshed first (``remesh``,
-    :func:`maybe_remesh`). Flat (zero-area) triangles are flipped away first
-    (:func:`.repair.flip_flat_triangles`: the same surface; ``info["flat_triangles_flipped"]``)."""
+    :func:`maybe_remesh`); ``remeshed``: (V, F) is such a remeshed surface already (an
+    earlier call's ``domain.surfaces[0]``), meshed as one. Flat (zero-area) triangles are
+    flipped away first (:func:`.repair.flip_flat_triangles`: the same surface;
+    ``info["flat_triangles_flipped"]``). ``size_field`` (points, tets, sizes): gmsh's
+    background size field (:mod:`..app.adaptive`): gmsh only, no fTetWild fallback."""
     if which not in DOMAINS:
         raise MeshError(f"unknown domain {which!r}: choose one of {', '.join(DOMAINS)}")
     mesher = mesher or "auto"
     if mesher not in dm.MESHERS:
         raise MeshError(f"unknown mesher {mesher!r}; use one of {', '.join(dm.MESHERS)}")
+    if size_field is not None:
+        if mesher == "tetwild":
+            raise MeshError("a size field needs the gmsh mesher, not fTetWild")
+        mesher = "gmsh"
     if not margin > 0:
         raise MeshError(f"the margin must be positive, got {margin}")
     V = np.asarray(V, np.float64)
@@ -243,12 +251,15 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
     first, reason = _fast_path_reason(which, ncomp, mesher)
     extra = {"loops": list(loops), "component_names": list(component_names)} \
         if which == "solid" else {}
+    if size_field is not None:
+        extra["size_field"] = size_field
     notes: dict = {"flat_triangles_flipped": flipped} if flipped else {}
     try:
         Vm, Fm = (maybe_remesh(V, F, resolution, name, notes) if first == "gmsh"
                   and remesh else (V, F))
         netgen = {**extra, "gmsh_optimize": "netgen"}
-        remeshed = notes.get("surface_remeshed", False)  # only maybe_remesh (gmsh) sets it
+        # only maybe_remesh (gmsh) sets it
+        remeshed = remeshed or notes.get("surface_remeshed", False)
         d = _build(Vm, Fm, which, first, name, resolution, margin, use_cache,
                    netgen if remeshed else extra)
         if first == "gmsh":

@@ -117,6 +117,9 @@ class ZeroSurface:
     #: half-edge structure of the welded triangles as marched (before the orientation flips),
     #: built once for the seam and reused by :meth:`topology` (None: built there)
     welded_edges: TriangleEdges | None = field(default=None, repr=False)
+    #: what ``crossings.resolve_crossings`` did to the section before this zero set was
+    #: taken (set by ``Pipeline.surface``; None: the plain zero set), in :meth:`topology`
+    crossings: dict | None = field(default=None, repr=False)
     _topology: dict | None = field(default=None, init=False, repr=False)
 
     @property
@@ -145,6 +148,8 @@ class ZeroSurface:
                        seam_edges=int(len(self.seam_edges)),
                        max_weld_discrepancy=float(self.max_weld_discrepancy),
                        order=int(self.order))
+            if self.crossings is not None:
+                top["crossings"] = self.crossings
             self._topology = top
         return dict(self._topology)
 
@@ -199,13 +204,29 @@ def zero_surface(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = Non
     nodes, ndof = tet_dofs(mesh, order)
     f = _real_values(values, ndof, order)
     ps = _real_psi(psi, mesh.n_tets, nodes.shape[1])
+    nodes, v, s, X, cut = crossed_cells(mesh, nodes, f, ps, order)
+    surf = march_tets(mesh, nodes, v, s, X, cut, ndof, order)
+    surf.section = (f, ps)
+    return surf
 
+
+def crossed_cells(mesh: TetMesh, nodes: np.ndarray, f: np.ndarray, ps: np.ndarray | None,
+                  order: int, tets: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """The cells the zero set crosses, with their marching data: P1 cells are tets, P2 cells
+    the 8 sub-tets of each tet (``elements.P2_SUBTETS``). ``nodes`` (m,p): each tet's global
+    nodes; ``f``: real global coefficients; ``ps``: ±1 transitions (None = trivial); ``tets``:
+    only these tets (default all). Returns (nodes (K,4), exact local values v, sign values s
+    (zeros as +tiny before ψ), corner positions X (K,4,3), parent tet (K,))."""
+    if tets is not None:
+        nodes, ps = nodes[tets], None if ps is None else ps[tets]
     f_sign = np.where(f == 0.0, np.finfo(np.float64).tiny, f)
     v = f[nodes] if ps is None else ps * f[nodes]  # local values, exact zeros kept
     s = f_sign[nodes] if ps is None else ps * f_sign[nodes]  # local values for signs
     pos = s > 0
     cut = np.flatnonzero(pos.any(1) & ~pos.all(1))  # tets the surface meets
     nodes, v, s = nodes[cut], v[cut], s[cut]
+    if tets is not None:
+        cut = np.asarray(tets)[cut]
     X = node_positions(mesh.corners[cut], order)  # (k,p,3) local node positions
     if order == 2:
         sub = P2_SUBTETS[shortest_diagonal(X)]  # (k,8,4) local node ids
@@ -217,9 +238,7 @@ def zero_surface(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = Non
         pos = s > 0
         keep = np.flatnonzero(pos.any(1) & ~pos.all(1))
         nodes, v, s, X, cut = nodes[keep], v[keep], s[keep], X[keep], cut[keep]
-    surf = march_tets(mesh, nodes, v, s, X, cut, ndof, order)
-    surf.section = (f, ps)
-    return surf
+    return nodes, v, s, X, cut
 
 
 def _real_values(values: np.ndarray, ndof: int, order: int) -> np.ndarray:
