@@ -22,18 +22,21 @@ each near-crossing once:
    section σ of the bundle over it (±1 per node with σ_b = ψ_τa ψ_τb σ_a along every edge),
    found as components of the orientation double cover. A region over which the bundle has
    holonomy −1 has no such σ (every section vanishes on it): it is left as it is, and counted;
-3. each region is put on one side, s·σ·f > 0 at all its nodes: its nodes are shifted by
-   s·σ·μ with the least μ that does it (+10⁻⁶ max|f|), so that in the region the zero set is
-   the level set σ·f = −s·μ, a parallel surface, and outside it the zero set of f. The side
-   is the one that raises χ most (χ is counted on the cells, :func:`zero_set_euler`: each
-   saddle removed raises it by one); on a tie the one whose surface is orientable, then the
-   side of the mass-weighted mean Σ m_v σ_v f_v (the mean of r along γ: a·x·y averages out
-   over the quadrants). A region where neither side raises χ is left as it is: a
-   low-gradient patch of a regular sheet is no near-crossing, and moving it could only add
-   handles. A region of the gradient test must raise χ by ``MIN_GAIN`` = 2 at least: a
-   single saddle near the zero level is the eigenfunction's own (the elongated trefoil's
-   genus-1 Seifert surface, paper Fig. 4, is one saddle away from a band), while a
-   near-crossing curve shows several; on a product's double curve one is enough.
+3. each region's nodes are shifted by s·σ·μ, so that in the region the zero set is the
+   level set σ·f = −s·μ, a parallel surface, and outside it the zero set of f. s = ±1 and μ
+   (over quantiles of |f| at the nodes on the other side, ``MU_QUANTILES``) are those that
+   raise χ most, with the least such μ (χ is counted on the cells, :func:`zero_set_euler`:
+   each saddle removed raises it by one); on a tie of the two sides the one whose surface is
+   orientable, then the one of the smaller μ, then the side of the mass-weighted mean
+   Σ m_v σ_v f_v (the mean of r along γ: a·x·y averages out over the quadrants). For a
+   near-product the fitted product c·Π f_i replaces f at the region's nodes before the shift
+   (:func:`product_section`), so the resolved sheets follow the generators' surfaces up to
+   the neck. A region where neither side raises χ is left as it is: a low-gradient patch of
+   a regular sheet is no near-crossing, and moving it could only add handles. A region of
+   the gradient test must raise χ by ``MIN_GAIN`` = 2 at least: a single saddle near the
+   zero level is the eigenfunction's own (the elongated trefoil's genus-1 Seifert surface,
+   paper Fig. 4, is one saddle away from a band), while a near-crossing curve shows several;
+   on a product's double curve one is enough.
 
 The result is another section of the same bundle, so its zero set is a watertight surface
 dual to the same class, equal to Σ outside the near-singular cells. The gradient is measured
@@ -55,7 +58,7 @@ from .fem import tet_dofs
 from .zeroset import _real_psi, _real_values, crossed_cells, zero_surface
 
 __all__ = ["PRODUCT_CORR", "RHO", "Resolution", "near_singular_tets", "product_fit",
-           "resolve_crossings", "resolve_section", "zero_set_euler"]
+           "product_section", "resolve_crossings", "resolve_section", "zero_set_euler"]
 
 #: near-singular cells: |∇f| below RHO × its median over the crossed cells. Chosen on the
 #: resolution study: 0.3 makes every link class's χ the same from coarse to fine; 0.1 and 0.2
@@ -120,6 +123,30 @@ def product_fit(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None,
     return corr, np.asarray(crossing >= 2)
 
 
+def product_section(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None,
+                    factors: list[tuple[np.ndarray, np.ndarray | None]], order: int = 1
+                    ) -> np.ndarray:
+    """c·Π f_i as global coefficients in the gauge of ``psi`` (P1 or P2: every DOF), c the
+    least-squares fit to f with lumped (volume/nodes) weights. In each tet the local values
+    multiply, ψ_h Π_i ψ_i f_i, and ψ_h = Π ψ_i up to a gauge, which the scatter through any
+    tet of a node undoes consistently (the same in every tet: the cocycle condition)."""
+    nodes_all, ndof = tet_dofs(mesh, order)
+    f = _real_values(values, ndof, order)
+    loc = np.ones(nodes_all.shape)
+    for fv, fp in factors:
+        fi = _real_values(fv, ndof, order)[nodes_all]
+        loc *= fi if fp is None else np.sign(np.real(np.asarray(fp))) * fi
+    if psi is not None:
+        loc *= np.sign(np.real(np.asarray(psi)))
+    g = np.zeros(ndof)
+    g[nodes_all] = loc
+    w = np.bincount(nodes_all.ravel(), minlength=ndof,
+                    weights=np.repeat(np.asarray(mesh.euclidean_volumes) / nodes_all.shape[1],
+                                      nodes_all.shape[1]))
+    den = float((w * g * g).sum())
+    return g * (float((w * g * f).sum()) / den if den > 0 else 0.0)
+
+
 def _low_gradient(nodes: np.ndarray, v: np.ndarray, X: np.ndarray, ndof: int, rho: float
                   ) -> tuple[np.ndarray, np.ndarray]:
     """(K,) bool: the crossed cells (``nodes``, local values ``v``, corners ``X``) where |∇f|
@@ -167,8 +194,8 @@ def _all_cells(mesh: TetMesh, nodes_all: np.ndarray, ps: np.ndarray | None, tets
 
 
 def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = None,
-                      order: int = 1, rho: float = RHO, seeds: np.ndarray | None = None
-                      ) -> Resolution:
+                      order: int = 1, rho: float = RHO, seeds: np.ndarray | None = None,
+                      model: np.ndarray | None = None) -> Resolution:
     """The section ``values`` (global coefficients, P1 or P2 as in ``zeroset.zero_surface``)
     with every near-crossing of its zero set decided one way (module doc, steps 1-3).
     ``seeds``: (m,) bool, for a product (:func:`product_fit`): the tets around its factors'
@@ -178,7 +205,10 @@ def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None 
     so its crossed cells alone would split one double curve into pieces, each decided on its
     own; and the gradient test would take in wide regions of a product (|∇f| = |f_B ∇f_A| on
     Σ_A is small all along Σ_B, and to second order around a triple point), from all of which
-    the resolved surface would retreat."""
+    the resolved surface would retreat. ``model``: global coefficients that replace f at a
+    region's nodes before the shift (the fitted product c·Π f_i, :func:`product_section`:
+    its zero set in the tube is the generators' surfaces themselves, so the resolved sheets
+    follow them up to the neck instead of parting along the whole tube)."""
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, not {order}")
     if not rho > 0:
@@ -238,9 +268,11 @@ def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None 
         mark[tube[here]] = True
         near = np.flatnonzero(mark[nodes_all].any(1))  # the tets a shift here can change
         base = _euler(mesh, nodes_all, out, ps, order, near)
+        ref = out if model is None else model
+        now = current if model is None else np.where(ref[tube] < 0, -1.0, 1.0)
         best = None
         for side in (prefer[j], -prefer[j]):
-            sel = here & (current != side * sigma)
+            sel = here & (now != side * sigma)
             if not sel.any():
                 continue
             # the region's nodes shifted by s·σ·μ: there the zero set is the level set
@@ -248,23 +280,26 @@ def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None 
             # runs over quantiles of the other side's |f| and the least μ of the highest χ is
             # kept: the saddles are passed, the surface moves no more than that needs (all
             # nodes on the side would push the surface out of the whole region)
-            wrong = np.sort(-side * sigma[sel] * f[tube[sel]])
-            c, trial, n_moved = chi, None, 0
+            wrong = np.sort(-side * sigma[sel] * ref[tube[sel]])
+            c, trial, n_moved, shift = chi, None, 0, 0.0
             for q in MU_QUANTILES:
                 mu = float(wrong[min(int(q * len(wrong)), len(wrong) - 1)]) + magnitude
                 t = out.copy()
-                t[tube[here]] = out[tube[here]] + side * sigma[here] * mu
+                t[tube[here]] = ref[tube[here]] + side * sigma[here] * mu
                 cq = chi + _euler(mesh, nodes_all, t, ps, order, near) - base
                 if cq > c:
-                    c, trial, n_moved = cq, t, int((wrong < mu).sum())
+                    c, trial, n_moved, shift = cq, t, int((wrong < mu).sum()), mu
             if c < chi + min_gain:
                 continue
+            cand = [c, trial, n_moved, None, shift]
             if best is None or c > best[0]:
-                best = (c, trial, n_moved, None)
-            elif c == best[0]:  # the same χ both ways: prefer the orientable surface
-                a = best[3] if best[3] is not None else _orientable(mesh, best[1], ps, order)
-                if not a and _orientable(mesh, trial, ps, order):
-                    best = (c, trial, n_moved, True)
+                best = cand
+            elif c == best[0]:  # the same χ both ways: the orientable one, then the least μ
+                if best[3] is None:
+                    best[3] = _orientable(mesh, best[1], ps, order)
+                cand[3] = _orientable(mesh, trial, ps, order)
+                if (cand[3], -shift) > (best[3], -best[4]):
+                    best = cand
         if best is None:
             continue
         chi, out = best[0], best[1]
@@ -287,7 +322,8 @@ def resolve_section(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None, o
     call that returns the (values, ψ) of sections whose product is a section of the same
     bundle: the generators' eigenfunctions of a several-flip class; called only then), the
     product is fitted, and when corr ≥ :data:`PRODUCT_CORR` the resolution is redone seeded
-    by the factors' double curves and their own near-singular tets."""
+    by the factors' double curves and their own near-singular tets, with the fitted product
+    in place of f at the regions' nodes."""
     res = resolve_crossings(mesh, values, psi, order)
     corr = None
     if res.cells and factors is not None:
@@ -297,7 +333,8 @@ def resolve_section(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None, o
             seeds = double.copy()
             for fv, fp in parts:
                 seeds |= near_singular_tets(mesh, fv, fp, order)
-            res = resolve_crossings(mesh, values, psi, order, seeds=seeds)
+            res = resolve_crossings(mesh, values, psi, order, seeds=seeds,
+                                    model=product_section(mesh, values, psi, parts, order))
     return res, {"mode": "resolve", **res.report(), "product_corr": corr}
 
 
