@@ -12,6 +12,7 @@ from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.stages.crossings import (
     near_singular_tets,
     product_fit,
+    product_section,
     resolve_crossings,
     zero_set_euler,
 )
@@ -81,6 +82,10 @@ def test_a_product_seeds_the_whole_double_curve(box):
     assert alone.regions == 1 and alone.cells == double.sum()
     res = resolve_crossings(box, f, seeds=double)
     assert res.regions == 1 and _topo(box, res.values) == (2, 2, 2)
+    # the fitted product is c·x·y with c the least-squares factor (here 1: r is orthogonal-ish)
+    g = product_section(box, f, None, [(x, None), (y, None)])
+    c = g[np.argmax(np.abs(x * y))] / (x * y)[np.argmax(np.abs(x * y))]
+    assert np.allclose(g, c * x * y) and c == pytest.approx(1.0, abs=0.05)
     # the gradient test alone marks a wider tube around the same axis
     ns = near_singular_tets(box, f)
     assert ns.sum() > double.sum() and np.hypot(cen[ns, 0], cen[ns, 1]).max() < 0.75
@@ -128,7 +133,7 @@ def test_a_two_flip_class_resolves_to_the_same_surface_on_two_meshes(borromean):
     near the two crossing discs Σ_A ∪ Σ_B and its χ is −3 at coarse and −5 at preview (the
     resolution study). Resolved, the double arc is decided one way on both meshes: one
     orientable piece of χ −2 = χ(Σ_A) + χ(Σ_B) with four boundary loops (the discs' two
-    longitudes and two meridian pairs joined across the arc)."""
+    longitudes and two meridian pairs joined across the arc), with the discs' area."""
     for pipe in borromean.values():
         h = pipe.resolve(flip=["A", "B"])
         raw = pipe.surface(h, 1, 4, 0, crossings="raw").topology()
@@ -142,6 +147,10 @@ def test_a_two_flip_class_resolves_to_the_same_surface_on_two_meshes(borromean):
         assert top["watertight"] and top["boundary_on_dM"]
         one = [pipe.surface(pipe.resolve(flip=[x]), 1, 4, 0).topology() for x in "AB"]
         assert top["euler_characteristic"] == sum(t["euler_characteristic"] for t in one)
+        # the sheets follow the two discs up to the neck: the area is theirs to a few %
+        # (shifting f itself there instead parted them along the whole crossing: −7 %)
+        union = sum(t["area"] for t in one)
+        assert abs(top["area"] - union) < 0.06 * union
 
 
 def test_one_flip_classes_are_left_as_they_are(borromean):
