@@ -112,7 +112,10 @@ def source_surface(context, obj) -> tuple[np.ndarray, np.ndarray]:
 
 def mesh_from_arrays(name: str, vertices: np.ndarray, triangles: np.ndarray,
                      smooth: bool = True) -> bpy.types.Mesh:
-    """A new mesh data block from (n,3) vertices and (f,3) triangles via ``foreach_set``."""
+    """A new mesh data block from (n,3) vertices and (f,3) triangles via ``foreach_set``.
+    Edges that their two triangles traverse the same way (the orientation seam of a
+    non-orientable zero surface) get the ``sharp_edge`` attribute, so smooth shading does not
+    average the two opposite normals there (which shades the seam black)."""
     v = np.ascontiguousarray(vertices, dtype=np.float32).reshape(-1, 3)
     f = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
     me = bpy.data.meshes.new(name)
@@ -125,7 +128,32 @@ def mesh_from_arrays(name: str, vertices: np.ndarray, triangles: np.ndarray,
     me.polygons.foreach_set("use_smooth", np.full(len(f), smooth, dtype=bool))
     me.update(calc_edges=True)
     me.validate(clean_customdata=False)
+    if smooth:
+        _mark_sharp(me, _mismatched_edges(f))
     return me
+
+
+def _mismatched_edges(f: np.ndarray) -> np.ndarray:
+    """(k,2) sorted vertex pairs of the edges two triangles of ``f`` traverse the same way."""
+    he = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], 1).reshape(-1, 2).astype(np.int64)
+    n = int(f.max()) + 1 if f.size else 1
+    key, count = np.unique(he[:, 0] * n + he[:, 1], return_counts=True)
+    same = key[count > 1]
+    return np.sort(np.stack([same // n, same % n], 1), axis=1)
+
+
+def _mark_sharp(me: bpy.types.Mesh, pairs: np.ndarray) -> None:
+    """Set the boolean edge attribute ``sharp_edge`` (Blender 4.1+: normals split there) on
+    the edges of ``me`` with these vertex pairs."""
+    if not len(pairs):
+        return
+    ev = np.empty(len(me.edges) * 2, dtype=np.int32)
+    me.edges.foreach_get("vertices", ev)
+    ev = np.sort(ev.reshape(-1, 2).astype(np.int64), axis=1)
+    n = int(max(ev.max(), pairs.max())) + 1
+    sharp = np.isin(ev[:, 0] * n + ev[:, 1], pairs[:, 0] * n + pairs[:, 1])
+    attr = me.attributes.get("sharp_edge") or me.attributes.new("sharp_edge", "BOOLEAN", "EDGE")
+    attr.data.foreach_set("value", sharp)
 
 
 def mesh_arrays(me: bpy.types.Mesh) -> tuple[np.ndarray, np.ndarray]:

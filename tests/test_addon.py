@@ -1367,6 +1367,47 @@ def test_a_failed_output_build_leaves_none_of_its_objects(blender, monkeypatch):
     assert scene_state(bpy)[:3] == before and output.find_output("probe") is None
 
 
+def test_the_orientation_seam_is_sharp_so_smooth_shading_keeps_both_normals(blender):
+    """A Möbius strip (one crosscap: its triangles cannot all agree) as the add-on makes a
+    surface: the edges its two triangles traverse the same way carry ``sharp_edge``, and every
+    face corner's smooth normal points to its own face's side (averaging the two opposite
+    normals at the seam would shade it black: the corner normals there are ⟂ their faces)."""
+    from flatbundle.flatbundle_addon.bridge import mesh_from_arrays
+
+    bpy = blender
+    n = 16
+    t = 2 * np.pi * np.arange(n) / n
+    a = np.stack([np.cos(t) * (1 - 0.2 * np.cos(t / 2)), np.sin(t) * (1 - 0.2 * np.cos(t / 2)),
+                  -0.2 * np.sin(t / 2)], 1)
+    b = np.stack([np.cos(t) * (1 + 0.2 * np.cos(t / 2)), np.sin(t) * (1 + 0.2 * np.cos(t / 2)),
+                  0.2 * np.sin(t / 2)], 1)
+    V = np.concatenate([a, b])
+    i = np.arange(n)
+    j = (i + 1) % n
+    ai, bi = i, n + i
+    aj = np.where(j == 0, n, j)  # across the half twist a meets b
+    bj = np.where(j == 0, 0, n + j)
+    F = np.concatenate([np.stack([ai, bi, bj], 1), np.stack([ai, bj, aj], 1)])
+    me = mesh_from_arrays("moebius", V, F)
+    sharp = np.zeros(len(me.edges), bool)
+    me.attributes["sharp_edge"].data.foreach_get("value", sharp)
+    ev = np.empty(2 * len(me.edges), np.int32)
+    me.edges.foreach_get("vertices", ev)
+    ev = np.sort(ev.reshape(-1, 2), 1)
+    # independent: the half-edges of F, an edge twice in one direction is a mismatch
+    he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    u, c = np.unique(he, axis=0, return_counts=True)
+    expect = {tuple(sorted(e)) for e in u[c == 2].tolist()}
+    assert expect and {tuple(e) for e in ev[sharp].tolist()} == expect
+    cn = np.empty(3 * len(me.polygons) * 3)
+    me.corner_normals.foreach_get("vector", cn)
+    fn = np.empty(3 * len(me.polygons))
+    me.polygons.foreach_get("normal", fn)
+    dots = (cn.reshape(-1, 3, 3) * fn.reshape(-1, 1, 3)).sum(2)
+    assert dots.min() > 0.3
+    bpy.data.meshes.remove(me)
+
+
 def test_registering_imports_no_core():
     """Enabling the add-on (register, which also cleans stale job folders) imports neither the
     core nor scipy: a broken scientific stack is reported when a job runs, and the add-on is

@@ -3,7 +3,6 @@
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -265,16 +264,24 @@ def _run_dir(files, name: str) -> Path:
     return out
 
 
-def test_run_out_with_a_folder_in_the_way_fails_before_any_work(files, capsys):
+def _no_work(monkeypatch) -> None:
+    """Opening a source (loading or meshing: the first work of every command) fails the test."""
+    def opened(*_a, **_k):
+        raise AssertionError("the source was opened: work began before the check")
+
+    monkeypatch.setattr("flatbundle.core.app.sources.open_source", opened)
+    monkeypatch.setattr("flatbundle.core.app.cli.open_source", opened)
+
+
+def test_run_out_with_a_folder_in_the_way_fails_before_any_work(files, capsys, monkeypatch):
     out = _run_dir(files, "run-blocked")
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     (out / "mesh.npz").unlink()
     (out / "mesh.npz").mkdir()
-    t0 = time.perf_counter()
+    _no_work(monkeypatch)
     code = main(["run", files["ring"], "--out", str(out), "--eigen", "1"])
     err = capsys.readouterr().err
     assert code == 2 and "is a folder, not a file" in err and err.count("\n") == 1
-    assert time.perf_counter() - t0 < 0.5  # nothing was solved
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == {
         k: v for k, v in before.items() if k != "mesh.npz"}
 
@@ -316,17 +323,16 @@ def test_run_out_commit_failure_never_pairs_a_new_surface_with_an_old_report(fil
     (["mesh", "RING", "--out", "DIR.npz"], "is a folder, not a file"),
     (["run", "RING", "--out", "FILE"], "is a file, not a folder"),
 ])
-def test_output_paths_are_checked_before_any_work(files, capsys, argv, msg):
+def test_output_paths_are_checked_before_any_work(files, capsys, argv, msg, monkeypatch):
     (files["dir"] / "afile").write_text("x")
     (files["dir"] / "adir.npz").mkdir(exist_ok=True)
     subst = {"RING": files["ring"], "FILE/x.ply": str(files["dir"] / "afile" / "x.ply"),
              "FILE/x.npz": str(files["dir"] / "afile" / "x.npz"),
              "DIR.npz": str(files["dir"] / "adir.npz"), "FILE": str(files["dir"] / "afile")}
-    t0 = time.perf_counter()
+    _no_work(monkeypatch)
     code = main([subst.get(a, a) for a in argv])
     err = capsys.readouterr().err
     assert code == 2 and msg in err and err.count("\n") == 1, err
-    assert time.perf_counter() - t0 < 0.5
 
 
 def test_nearly_equal_eigenvalues_are_reported(capsys, files):

@@ -14,6 +14,7 @@ from flatbundle.core.stages.crossings import (
     product_fit,
     product_section,
     resolve_crossings,
+    smooth_resolved,
     zero_set_euler,
 )
 from flatbundle.core.stages.zeroset import zero_surface
@@ -48,6 +49,46 @@ def test_two_crossing_planes_resolve_to_two_strips(box, changes):
     # its median on the zero set, and one more ring of cells)
     far = np.hypot(x, y) > 0.6
     assert np.array_equal(res.values[far], f[far])
+
+
+def _fold_angles(V, F, vertices):
+    """Angles (degrees) between the normals of the two triangles at each edge that has an end
+    in ``vertices`` (the display surface is oriented coherently away from a seam)."""
+    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    e = np.sort(np.stack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], 1).reshape(-1, 2), 1)
+    key = e[:, 0] * len(V) + e[:, 1]
+    o = np.argsort(key, kind="stable")
+    k, fi, eo = key[o], np.repeat(np.arange(len(F)), 3)[o], e[o]
+    pair = np.flatnonzero((k[1:] == k[:-1]) & np.isin(eo[1:], vertices).any(1))
+    dots = (n[fi[pair]] * n[fi[pair + 1]]).sum(1)
+    return np.degrees(np.arccos(np.clip(dots, -1.0, 1.0)))
+
+
+def test_the_resolved_region_is_smoothed_and_nothing_else_moves(box):
+    """x·y + r with node noise of the size of r: the resolved neck's rim follows the noise (a
+    sawtooth of one cell). smooth_resolved moves only display vertices whose triangles all come
+    from the region's tets (and one ring), by less than a cell, and flattens the sawtooth; the
+    welded surface (topology, area) is that of the zero set."""
+    x, y, z = box.points.T
+    rng = np.random.default_rng(7)
+    f = x * y + 0.02 * np.cos(np.pi * z) + 0.01 * rng.uniform(-1, 1, len(x))
+    res = resolve_crossings(box, f)
+    assert res.resolved >= 1 and res.region_nodes.size > 0
+    surf = zero_surface(box, res.values)
+    V0, top0, area0 = surf.vertices.copy(), dict(surf.topology()), surf.area
+    moved = smooth_resolved(surf, res.region_nodes)
+    assert moved > 0
+    d = np.linalg.norm(surf.vertices - V0, axis=1)
+    assert d.max() < 1.0 / 6  # below one cell edge (h = 1/6)
+    far = np.hypot(V0[:, 0], V0[:, 1]) > 0.95  # beyond the region and its ring: in place
+    assert far.any() and np.array_equal(surf.vertices[far], V0[far])
+    changed = np.flatnonzero(d > 0)
+    before = _fold_angles(V0, surf.triangles, changed)
+    after = _fold_angles(surf.vertices, surf.triangles, changed)
+    assert np.mean(after) < 0.6 * np.mean(before)
+    assert surf.topology() == top0 and surf.area == area0
+    assert smooth_resolved(surf, np.zeros(0, np.int64)) == 0  # nothing resolved: nothing moves
 
 
 def test_the_euler_count_equals_the_surface_topology(box):
@@ -173,6 +214,7 @@ def test_the_whitehead_clasp_is_resolved_to_a_genus_one_seifert_surface():
     top = pipe.surface(h, 1, 4, 0).topology()
     assert _key(top) == (-1, 1, 1, True) and top["genus"] == 1
     assert top["crossings"]["raw"]["euler_characteristic"] < -1
+    assert top["crossings"]["smoothed_vertices"] > 0  # the fold's rim, smoothed for display
 
 
 def test_cli_and_job_spec_choose_the_mode(capsys):

@@ -103,7 +103,7 @@ def assert_same_result(a: dict, b: dict, arrays_a: dict, arrays_b: dict) -> None
 def test_server_reuses_the_pipeline_and_matches_one_shot_jobs(server):
     """Analyze, compute eigen 0, compute eigen 1 on one child: the same summaries and arrays
     as one-shot jobs; the computes reuse the pipeline, and the new eigen index runs neither
-    topology nor assembly (the factorization and eigenpairs are kept) and is faster."""
+    topology nor assembly nor a solve (the factorization and eigenpairs are kept)."""
     specs = {"a": {**UNKNOT, "action": "analyze"},
              "c0": {**UNKNOT, "action": "compute", "eigen": 0},
              "c1": {**UNKNOT, "action": "compute", "eigen": 1}}
@@ -119,9 +119,11 @@ def test_server_reuses_the_pipeline_and_matches_one_shot_jobs(server):
     assert got["c0"]["reused"] is True and "topology" not in got["c0"]["timings"]
     assert "assembly" in got["c0"]["timings"]
     assert got["c1"]["reused"] is True
-    assert not {"topology", "naming", "bundle", "assembly"} & set(got["c1"]["timings"])
-    assert got["c1"]["seconds"] < got["c0"]["seconds"]
-    assert got["c1"]["seconds"] < ref["seconds"]  # the one-shot job of the same spec
+    # nothing but the new surface: no timing comparison (a loaded machine makes those flaky;
+    # the work not done is the measure)
+    assert not ({"topology", "naming", "bundle", "assembly", "factorization"}
+                & set(got["c1"]["timings"]))
+    assert "factorization" in ref["timings"]  # the one-shot job of the same spec factors
     stages = [m["stage"] for m in server.messages() if m.get("id") == "c1" and "stage" in m]
     assert "meshing" not in stages and stages[-1] == "done"
 

@@ -368,7 +368,7 @@ class Pipeline:
         are the generators' lowest eigenfunctions when ``vec`` is the lowest of a class that
         flips several). Its topology gains ``crossings``: what was done, and the raw zero
         set's χ, loops, components and orientability when a node changed side."""
-        from ..stages.crossings import resolve_section
+        from ..stages.crossings import resolve_section, smooth_resolved
         from ..stages.surftopo import TOPOLOGY_KEYS
         from ..stages.zeroset import zero_surface
 
@@ -394,6 +394,8 @@ class Pipeline:
             info["raw"] = {key: raw[key] for key in TOPOLOGY_KEYS}
         surf = self._timed("surface", lambda: zero_surface(
             self.mesh, res.values if res.moved_nodes else vec, psi, order=order))
+        if res.resolved:
+            info["smoothed_vertices"] = smooth_resolved(surf, res.region_nodes)
         surf.crossings = info
         return surf
 

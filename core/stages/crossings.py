@@ -46,19 +46,21 @@ in model coordinates (a Riemannian metric rescales the median too; the test is r
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
+from .curvature import taubin_smooth
 from .elements import P2_SUBTETS, node_positions, shortest_diagonal
 from .fem import tet_dofs
-from .zeroset import _real_psi, _real_values, crossed_cells, zero_surface
+from .zeroset import ZeroSurface, _real_psi, _real_values, crossed_cells, zero_surface
 
 __all__ = ["PRODUCT_CORR", "RHO", "Resolution", "near_singular_tets", "product_fit",
-           "product_section", "resolve_crossings", "resolve_section", "zero_set_euler"]
+           "product_section", "resolve_crossings", "resolve_section", "smooth_resolved",
+           "zero_set_euler"]
 
 #: near-singular cells: |∇f| below RHO × its median over the crossed cells. Chosen on the
 #: resolution study: 0.3 makes every link class's χ the same from coarse to fine; 0.1 and 0.2
@@ -77,6 +79,10 @@ MIN_GAIN = 2
 MU_QUANTILES = (0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0)
 #: the margin (× max|f|) by which the shifted nodes clear zero
 MOVED = 1e-6
+#: Taubin steps that smooth the display surface over the resolved regions
+#: (:func:`smooth_resolved`), and the rings of tets around them that it takes in
+SMOOTH_ITERATIONS = 20
+SMOOTH_RINGS = 1
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,8 @@ class Resolution:
     kept: int  #: regions whose resolution would not have raised χ, left as they are
     frustrated: int  #: regions with holonomy −1, left as they are
     moved_nodes: int  #: nodes that changed side (a resolved region is shifted as a whole)
+    #: the nodes of the resolved regions (global DOF ids; :func:`smooth_resolved`)
+    region_nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def report(self) -> dict:
         """JSON-ready counts (``crossings`` in the surface's JSON)."""
@@ -262,6 +270,7 @@ def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None 
     min_gain = 1 if seeds is not None else MIN_GAIN
     magnitude = MOVED * float(np.abs(f).max())
     resolved = moved = 0
+    done = []  # the nodes of the regions resolved
     for j in np.unique(inv[~frustrated]):  # a loop over the few regions
         here = inv == j
         mark = np.zeros(ndof, bool)
@@ -304,10 +313,48 @@ def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None 
             continue
         chi, out = best[0], best[1]
         resolved, moved = resolved + 1, moved + best[2]
+        done.append(tube[here])
     n_frustrated = int(np.unique(inv[frustrated]).size)
     kept = int(len(regions)) - n_frustrated - resolved
     return Resolution(out, int(len(cells)), int(len(regions)), resolved, kept, n_frustrated,
-                      moved)
+                      moved, np.concatenate(done) if done else np.zeros(0, np.int64))
+
+
+def smooth_resolved(surf: ZeroSurface, region_nodes: np.ndarray,
+                    iterations: int = SMOOTH_ITERATIONS) -> int:
+    """Smooth the display surface of ``surf`` where its resolved regions are, in place; the
+    number of vertices moved. In a near-singular region |∇f| is small, so the zero set's
+    position there is the interpolation error's: the fold or neck a resolution leaves has a
+    sawtooth rim one tet wide (the sheets' linear pieces in tets whose values barely clear
+    zero). Taubin λ|μ steps (:func:`.curvature.taubin_smooth`) move the display vertices of the
+    triangles cut from the tets around those nodes (and one ring more), a vertex only when all
+    its triangles are there, so the rest of the surface and the region's rim stay exactly
+    where they were. Only positions change: the welded surface, its topology, area and seam
+    are those of the zero set."""
+    mesh = surf.mesh
+    region_nodes = np.asarray(region_nodes, np.int64)
+    if mesh is None or not region_nodes.size or not len(surf.triangles) or iterations <= 0:
+        return 0
+    nodes_all, ndof = tet_dofs(mesh, surf.order)
+    mark = np.zeros(ndof, bool)
+    mark[region_nodes] = True
+    for _ in range(SMOOTH_RINGS):
+        mark[nodes_all[mark[nodes_all].any(1)]] = True
+    near = mark[nodes_all].any(1)
+    idx = (np.arange(len(surf.triangles)) if surf.display_index is None
+           else np.asarray(surf.display_index))
+    inside = near[np.asarray(surf.triangle_tets)[idx]]
+    F = np.asarray(surf.triangles, np.int64)
+    nv = len(surf.vertices)
+    outside = np.bincount(F[~inside].ravel(), minlength=nv) > 0
+    used = np.bincount(F.ravel(), minlength=nv) > 0
+    free = used & ~outside
+    if not free.any():
+        return 0
+    V = taubin_smooth(surf.vertices, F, iterations, fixed=~free)
+    moved = int((np.abs(V - surf.vertices).max(1) > 0).sum())
+    surf.vertices = V
+    return moved
 
 
 def _orientable(mesh: TetMesh, values: np.ndarray, ps: np.ndarray | None, order: int) -> bool:

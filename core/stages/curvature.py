@@ -110,11 +110,12 @@ def _ring_adjacency(F: np.ndarray, nv: int) -> sp.csr_matrix:
 
 
 def taubin_smooth(V: np.ndarray, F: np.ndarray, iterations: int, lam: float = 0.5,
-                  mu: float = -0.53) -> np.ndarray:
+                  mu: float = -0.53, fixed: np.ndarray | None = None) -> np.ndarray:
     """Taubin λ|μ smoothing (uniform umbrella weights; boundary and non-manifold vertices
-    fixed): ``iterations`` pairs x += λ U x, x += μ U x. A low-pass filter with little shrinkage:
-    it removes the O(h²) vertex jitter of marching-tets surfaces (which makes vertex curvature
-    O(1) noisy) and keeps bending on scales of many edges."""
+    fixed, and those where ``fixed`` (nv,) bool is set): ``iterations`` pairs x += λ U x,
+    x += μ U x. A low-pass filter with little shrinkage: it removes the O(h²) vertex jitter of
+    marching-tets surfaces (which makes vertex curvature O(1) noisy) and keeps bending on
+    scales of many edges."""
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3).copy()
     F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     if iterations <= 0 or F.size == 0:
@@ -124,7 +125,8 @@ def taubin_smooth(V: np.ndarray, F: np.ndarray, iterations: int, lam: float = 0.
     R = _ring_adjacency(F, nv) - sp.identity(nv, format="csr")
     R.data[:] = 1.0
     deg = np.asarray(R.sum(1)).ravel()
-    move = (~bnd & (deg > 0)).astype(np.float64)[:, None] / np.maximum(deg, 1)[:, None]
+    free = ~bnd & (deg > 0) if fixed is None else ~bnd & (deg > 0) & ~np.asarray(fixed, bool)
+    move = free.astype(np.float64)[:, None] / np.maximum(deg, 1)[:, None]
     for _ in range(iterations):
         for f in (lam, mu):
             V = V + f * move * (R @ V - deg[:, None] * V)
