@@ -111,11 +111,12 @@ def source_surface(context, obj) -> tuple[np.ndarray, np.ndarray]:
 
 
 def mesh_from_arrays(name: str, vertices: np.ndarray, triangles: np.ndarray,
-                     smooth: bool = True) -> bpy.types.Mesh:
+                     smooth: bool = True, sharp_edges: np.ndarray | None = None
+                     ) -> bpy.types.Mesh:
     """A new mesh data block from (n,3) vertices and (f,3) triangles via ``foreach_set``.
-    Edges that their two triangles traverse the same way (the orientation seam of a
-    non-orientable zero surface) get the ``sharp_edge`` attribute, so smooth shading does not
-    average the two opposite normals there (which shades the seam black)."""
+    ``sharp_edges`` (k,2) vertex pairs get the ``sharp_edge`` attribute (Blender 4.1+: smooth
+    shading splits the normals there): a non-orientable zero surface's seam, where averaging
+    the two opposite normals would shade it black."""
     v = np.ascontiguousarray(vertices, dtype=np.float32).reshape(-1, 3)
     f = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
     me = bpy.data.meshes.new(name)
@@ -128,25 +129,14 @@ def mesh_from_arrays(name: str, vertices: np.ndarray, triangles: np.ndarray,
     me.polygons.foreach_set("use_smooth", np.full(len(f), smooth, dtype=bool))
     me.update(calc_edges=True)
     me.validate(clean_customdata=False)
-    if smooth:
-        _mark_sharp(me, _mismatched_edges(f))
+    if sharp_edges is not None and len(sharp_edges):
+        _mark_sharp(me, np.sort(np.asarray(sharp_edges, dtype=np.int64).reshape(-1, 2), axis=1))
     return me
 
 
-def _mismatched_edges(f: np.ndarray) -> np.ndarray:
-    """(k,2) sorted vertex pairs of the edges two triangles of ``f`` traverse the same way."""
-    he = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], 1).reshape(-1, 2).astype(np.int64)
-    n = int(f.max()) + 1 if f.size else 1
-    key, count = np.unique(he[:, 0] * n + he[:, 1], return_counts=True)
-    same = key[count > 1]
-    return np.sort(np.stack([same // n, same % n], 1), axis=1)
-
-
 def _mark_sharp(me: bpy.types.Mesh, pairs: np.ndarray) -> None:
-    """Set the boolean edge attribute ``sharp_edge`` (Blender 4.1+: normals split there) on
-    the edges of ``me`` with these vertex pairs."""
-    if not len(pairs):
-        return
+    """Set the boolean edge attribute ``sharp_edge`` on the edges of ``me`` with these sorted
+    vertex pairs."""
     ev = np.empty(len(me.edges) * 2, dtype=np.int32)
     me.edges.foreach_get("vertices", ev)
     ev = np.sort(ev.reshape(-1, 2).astype(np.int64), axis=1)

@@ -237,7 +237,8 @@ def build_output(scene: bpy.types.Scene, source: str, summary: dict,
         label = "phase " + ",".join(f"{x:.3g}" for x in phases)
 
     def add(key: str, name: str, material, topology: dict | None = None) -> None:
-        me = mesh_from_arrays(name, arrays[f"{key}_vertices"], arrays[f"{key}_triangles"])
+        me = mesh_from_arrays(name, arrays[f"{key}_vertices"], arrays[f"{key}_triangles"],
+                              sharp_edges=arrays.get(f"{key}_seam"))
         me.materials.append(material)
         obj = bpy.data.objects.new(name, me)
         if topology is not None:

@@ -527,6 +527,7 @@ def test_job_runner_runs_in_a_child_process(ring_file):
         summary, arrays = job.result()
         assert summary["topology"]["h1"]["rank"] == 1
         assert arrays["surface_triangles"].shape[1] == 3 and len(arrays["surface_vertices"])
+        assert arrays["surface_seam"].shape == (0, 2)  # the ring's disc is orientable
         assert job.fraction == 1.0 and job.stage == "done"
     finally:
         job.cleanup()
@@ -1369,9 +1370,11 @@ def test_a_failed_output_build_leaves_none_of_its_objects(blender, monkeypatch):
 
 def test_the_orientation_seam_is_sharp_so_smooth_shading_keeps_both_normals(blender):
     """A Möbius strip (one crosscap: its triangles cannot all agree) as the add-on makes a
-    surface: the edges its two triangles traverse the same way carry ``sharp_edge``, and every
-    face corner's smooth normal points to its own face's side (averaging the two opposite
-    normals at the seam would shade it black: the corner normals there are ⟂ their faces)."""
+    surface (the job's ``surface_seam``: the core's mismatched edges): the edges its two
+    triangles traverse the same way carry ``sharp_edge``, and every face corner's smooth
+    normal points to its own face's side (averaging the two opposite normals at the seam
+    would shade it black: the corner normals there are ⟂ their faces)."""
+    from flatbundle.core.stages.surftopo import mismatched_edges
     from flatbundle.flatbundle_addon.bridge import mesh_from_arrays
 
     bpy = blender
@@ -1388,7 +1391,7 @@ def test_the_orientation_seam_is_sharp_so_smooth_shading_keeps_both_normals(blen
     aj = np.where(j == 0, n, j)  # across the half twist a meets b
     bj = np.where(j == 0, 0, n + j)
     F = np.concatenate([np.stack([ai, bi, bj], 1), np.stack([ai, bj, aj], 1)])
-    me = mesh_from_arrays("moebius", V, F)
+    me = mesh_from_arrays("moebius", V, F, sharp_edges=mismatched_edges(F))
     sharp = np.zeros(len(me.edges), bool)
     me.attributes["sharp_edge"].data.foreach_get("value", sharp)
     ev = np.empty(2 * len(me.edges), np.int32)

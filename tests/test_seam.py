@@ -125,6 +125,21 @@ def _welded_positions(surf) -> np.ndarray:
     return out
 
 
+def test_mismatched_edges_of_the_band_display_are_its_seam(band):
+    """The display triangles are oriented coherently except across the seam: the edges two of
+    them traverse the same way (what the add-on marks sharp) are seam edges, and there are
+    some (a band with a crosscap has no coherent orientation)."""
+    from flatbundle.core.stages.surftopo import mismatched_edges
+
+    F = np.asarray(band.triangles)
+    got = mismatched_edges(F)
+    he = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    u, c = np.unique(he, axis=0, return_counts=True)  # independent: repeated half-edges
+    assert len(got) > 0 and {tuple(e) for e in got.tolist()} == {
+        tuple(sorted(e)) for e in u[c == 2].tolist()}
+    assert mismatched_edges(np.zeros((0, 3), np.int64)).shape == (0, 2)
+
+
 def test_orientable_surfaces_have_no_seam():
     # a closed octahedron, one face reversed: coherently reoriented, no seam
     F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5],

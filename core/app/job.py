@@ -50,6 +50,7 @@ import numpy as np
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.curvature import surface_curvature
+from ..stages.surftopo import mismatched_edges
 from .pipeline import CROSSINGS, Pipeline
 from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summary
 from .sources import Source, UsageError, source_from_spec
@@ -71,6 +72,15 @@ def _surface_arrays(obj) -> tuple[np.ndarray, np.ndarray] | None:
     if v is None or f is None:
         return None
     return np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+
+
+def zero_surface_arrays(surf) -> dict[str, np.ndarray]:
+    """The display arrays of a zero surface: ``surface_vertices`` (k,3), ``surface_triangles``
+    (f,3) and ``surface_seam`` (s,2): the vertex pairs of its orientation seam on the display
+    triangles (:func:`..stages.surftopo.mismatched_edges`), where a renderer must split normals."""
+    F = np.asarray(surf.triangles, dtype=np.int64)
+    return {"surface_vertices": np.asarray(surf.vertices, dtype=np.float64),
+            "surface_triangles": F, "surface_seam": mismatched_edges(F)}
 
 
 def _domain_extras(domain, show_surfaces: bool) -> dict[str, np.ndarray]:
@@ -119,7 +129,8 @@ def run_job(spec: dict, progress: Progress | None = None,
     Returns a JSON-able summary ``{"action", "topology", "generators", "holonomy", "mesh",
     "reused", "timings", ...}`` plus, for ``compute``, ``"eigenvalues"``, ``"surface"`` (its
     topology dict) and optionally ``"cut"``, and arrays ``surface_vertices`` (k,3),
-    ``surface_triangles`` (f,3), ``cut_*``, ``tube_*``, ``box``, ``ball``. Raises
+    ``surface_triangles`` (f,3), ``surface_seam`` (:func:`zero_surface_arrays`), ``cut_*``,
+    ``tube_*``, ``box``, ``ball``. Raises
     :class:`JobError` (bad input, one sentence) or :class:`Cancelled`.
 
     ``sources``: a cache with ``open(spec, progress, cancel) -> (source, pipeline, reused)``
@@ -184,8 +195,7 @@ def run_job(spec: dict, progress: Progress | None = None,
                     summary[key] = gap[key]
             surf = result.surface
             summary["surface"] = jsonable({**surf.topology(), **surface_curvature(surf)})
-            arrays["surface_vertices"] = np.asarray(surf.vertices, dtype=np.float64)
-            arrays["surface_triangles"] = np.asarray(surf.triangles, dtype=np.int64)
+            arrays.update(zero_surface_arrays(surf))
             if spec.get("cocycle"):
                 from .cocycle import cocycle_surface
 
@@ -238,8 +248,7 @@ def _character_compute(pipe: Pipeline, spec: dict, arrays: dict[str, np.ndarray]
         surf = res.surface
         out["section"] = "real"
         out["surface"] = jsonable({**surf.topology(), **surface_curvature(surf)})
-        arrays["surface_vertices"] = np.asarray(surf.vertices, dtype=np.float64)
-        arrays["surface_triangles"] = np.asarray(surf.triangles, dtype=np.int64)
+        arrays.update(zero_surface_arrays(surf))
         return out
     out["section"] = "complex"
     out["nodal"] = jsonable(res.curves.summary())

@@ -54,7 +54,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
 from .curvature import taubin_smooth
-from .elements import P2_SUBTETS, node_positions, shortest_diagonal
+from .elements import node_positions, p2_cells
 from .fem import tet_dofs
 from .zeroset import ZeroSurface, _real_psi, _real_values, crossed_cells, zero_surface
 
@@ -194,10 +194,7 @@ def _all_cells(mesh: TetMesh, nodes_all: np.ndarray, ps: np.ndarray | None, tets
     sig = np.ones(nodes.shape) if ps is None else ps[tets]
     X = node_positions(mesh.corners[tets], order)
     if order == 2:
-        sub = P2_SUBTETS[shortest_diagonal(X)]
-        r = np.arange(len(tets))[:, None, None]
-        nodes, sig, X = nodes[r, sub], sig[r, sub], X[r, sub]
-        nodes, sig, X = nodes.reshape(-1, 4), sig.reshape(-1, 4), X.reshape(-1, 4, 3)
+        X, nodes, sig, _ = p2_cells(X, nodes, sig)
     return nodes, sig, np.abs(np.linalg.det(X[:, 1:] - X[:, :1])) / 6.0
 
 

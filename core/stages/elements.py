@@ -33,8 +33,8 @@ from scipy.special import roots_jacobi
 from ..mesh.tetmesh import LOCAL_EDGES
 
 __all__ = ["OPPOSITE_EDGES", "P2_QUADRATIC_FORMS", "P2_SUBTETS", "REFERENCE_MATRICES",
-           "barycentric_moments", "basis_values", "node_positions", "reference_nodes",
-           "shortest_diagonal", "tet_quadrature"]
+           "barycentric_moments", "basis_values", "node_positions", "p2_cells",
+           "reference_nodes", "shortest_diagonal", "tet_quadrature"]
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -177,3 +177,15 @@ def shortest_diagonal(nodes: np.ndarray) -> np.ndarray:
     diag = np.stack([np.linalg.norm(mid[:, a] - mid[:, b], axis=1) for a, b in OPPOSITE_EDGES],
                     axis=1)
     return np.argmin(diag, axis=1)
+
+
+def p2_cells(nodes: np.ndarray, *per_node: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The linear cells of P2 tets: the 8 sub-tets of each (``P2_SUBTETS`` along its
+    :func:`shortest_diagonal`), for local node positions ``nodes`` (k,10,3) and any arrays of
+    per-node values (k,10). Returns (positions (8k,4,3), each array as (8k,4), the diagonals
+    (k,)); cell 8 i + j is sub-tet j of tet i."""
+    d = shortest_diagonal(nodes)
+    sub = P2_SUBTETS[d]  # (k,8,4) local node ids
+    r = np.arange(len(nodes))[:, None, None]
+    return (nodes[r, sub].reshape(-1, 4, nodes.shape[-1]),
+            *(a[r, sub].reshape(-1, 4) for a in per_node), d)

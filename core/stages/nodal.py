@@ -37,7 +37,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, depth_first_order
 
 from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
-from .elements import P2_SUBTETS, node_positions, reference_nodes, shortest_diagonal
+from .elements import P2_SUBTETS, node_positions, p2_cells, reference_nodes
 from .fem import tet_dofs
 
 __all__ = ["NodalCurves", "nodal_curves"]
@@ -193,10 +193,7 @@ def nodal_curves(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = Non
     cut = np.flatnonzero(_may_vanish(u)) if scale > 0 else np.zeros(0, dtype=np.int64)
     g, u, X = nodes[cut], u[cut], node_positions(mesh.corners[cut], order)
     if order == 2:
-        d = shortest_diagonal(X)
-        sub = P2_SUBTETS[d]  # (k,8,4)
-        r = np.arange(len(cut))[:, None, None]
-        g, u, X = g[r, sub].reshape(-1, 4), u[r, sub].reshape(-1, 4), X[r, sub].reshape(-1, 4, 3)
+        X, g, u, d = p2_cells(X, g, u)
         fpar = _P2_FACE_PARENTS[d].reshape(-1, 4)
         cut = np.repeat(cut, 8)
         keep = np.flatnonzero(_may_vanish(u))

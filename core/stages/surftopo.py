@@ -19,8 +19,8 @@ from scipy.sparse.csgraph import connected_components
 
 from ..mesh.manifold import components_per_group
 
-__all__ = ["TOPOLOGY_KEYS", "TriangleEdges", "surface_topology", "topology_and_boundary",
-           "triangle_edges"]
+__all__ = ["TOPOLOGY_KEYS", "TriangleEdges", "mismatched_edges", "surface_topology",
+           "topology_and_boundary", "triangle_edges"]
 
 
 def _half_edges(F: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -84,6 +84,19 @@ def triangle_edges(triangles: np.ndarray) -> TriangleEdges:
 #: the combinatorial type of a surface, as :func:`surface_topology` reports it (studies and
 #: rounds compare these; genus/crosscaps follow from them)
 TOPOLOGY_KEYS = ("euler_characteristic", "boundary_loops", "components", "orientable")
+
+
+def mismatched_edges(triangles: np.ndarray) -> np.ndarray:
+    """(k,2) vertex pairs (sorted) of the edges whose two triangles traverse them the same way:
+    where an orientation disagrees across an edge — for a zero surface oriented coherently but
+    across its seam (:mod:`.seam`), the seam itself."""
+    F = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if not F.size:
+        return np.zeros((0, 2), dtype=np.int64)
+    start, end, eid, cnt = _half_edges(F)
+    h1, h2 = _edge_pairs(eid, cnt)
+    same = h1[start[h1] == start[h2]]
+    return np.sort(np.stack([start[same], end[same]], 1), axis=1)
 
 
 def surface_topology(triangles: np.ndarray) -> dict[str, Any]:

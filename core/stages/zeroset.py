@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
-from .elements import P2_SUBTETS, node_positions, reference_nodes, shortest_diagonal
+from .elements import node_positions, p2_cells, reference_nodes
 from .fem import tet_dofs
 from .slivers import merge_slivers
 from .surftopo import (
@@ -229,11 +229,7 @@ def crossed_cells(mesh: TetMesh, nodes: np.ndarray, f: np.ndarray, ps: np.ndarra
         cut = np.asarray(tets)[cut]
     X = node_positions(mesh.corners[cut], order)  # (k,p,3) local node positions
     if order == 2:
-        sub = P2_SUBTETS[shortest_diagonal(X)]  # (k,8,4) local node ids
-        r = np.arange(len(cut))[:, None, None]
-        nodes, v, s, X = nodes[r, sub], v[r, sub], s[r, sub], X[r, sub]
-        nodes, v, s = nodes.reshape(-1, 4), v.reshape(-1, 4), s.reshape(-1, 4)
-        X = X.reshape(-1, 4, 3)
+        X, nodes, v, s, _ = p2_cells(X, nodes, v, s)
         cut = np.repeat(cut, 8)
         pos = s > 0
         keep = np.flatnonzero(pos.any(1) & ~pos.all(1))
