@@ -1,7 +1,9 @@
-"""Triangle surface files: binary little-endian PLY (float32 vertices, int32 faces) and OBJ;
+"""Triangle surface files: binary little-endian PLY (float64 vertices, int32 faces) and OBJ;
 and curve files (nodal lines): OBJ ``l`` lines, one per polyline, and PLY ``edge`` elements.
 
-Vertices are written as given (model coordinates); faces are 0-based in PLY, 1-based in OBJ.
+Vertices are written as given (model coordinates) and exactly: PLY ``double`` properties, OBJ
+17 significant digits (a float32 file would move a boundary vertex off ∂M by 1e-7 of the size
+and change areas); faces are 0-based in PLY, 1-based in OBJ.
 Writes are atomic (:func:`..atomic.atomic_path`). A closed polyline repeats its first vertex at
 the end of its OBJ ``l`` line, and gets a closing edge in PLY.
 """
@@ -20,6 +22,8 @@ __all__ = ["read_curves", "read_surface", "write_curves", "write_obj", "write_pl
            "write_surface"]
 
 _FACE = np.dtype([("n", "u1"), ("v", "<i4", (3,))])
+#: the vertex properties of the PLY files written here (float64, exact)
+_XYZ = "property double x\nproperty double y\nproperty double z\n"
 
 
 def _check(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -33,12 +37,12 @@ def _check(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_ply(path: str | Path, V: np.ndarray, F: np.ndarray) -> Path:
-    """Write a binary little-endian PLY: float32 x,y,z and `list uchar int vertex_indices`."""
+    """Write a binary little-endian PLY: float64 x,y,z and `list uchar int vertex_indices`."""
     V, F = _check(V, F)
     path = Path(path)
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment flatbundle zero surface\n"
-        f"element vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element vertex {len(V)}\n{_XYZ}"
         f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
     )
     faces = np.empty(len(F), dtype=_FACE)
@@ -46,7 +50,7 @@ def write_ply(path: str | Path, V: np.ndarray, F: np.ndarray) -> Path:
     faces["v"] = F
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         fh.write(header.encode("ascii"))
-        fh.write(V.astype("<f4").tobytes())
+        fh.write(V.astype("<f8").tobytes())
         fh.write(faces.tobytes())
     return path
 
@@ -58,7 +62,7 @@ def write_obj(path: str | Path, V: np.ndarray, F: np.ndarray) -> Path:
     buf = io.StringIO()
     buf.write("# flatbundle zero surface\n")
     if len(V):
-        np.savetxt(buf, V, fmt="v %.9g %.9g %.9g")
+        np.savetxt(buf, V, fmt="v %.17g %.17g %.17g")
     if len(F):
         np.savetxt(buf, F + 1, fmt="f %d %d %d")
     with atomic_path(path) as tmp:
@@ -75,6 +79,11 @@ def write_surface(path: str | Path, surface: Any) -> Path:
     if suffix == ".obj":
         return write_obj(path, surface.vertices, surface.triangles)
     raise ValueError(f"unsupported surface format {path.suffix!r}: use .ply or .obj")
+
+
+def _vertex_dtype(header: list[str]) -> np.dtype:
+    """The x, y, z property type of a PLY written here: double (now) or float (older files)."""
+    return np.dtype("<f8" if "property double x" in header else "<f4")
 
 
 def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -98,8 +107,9 @@ def read_surface(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"{path}: only binary little-endian PLY is supported")
     counts = {ln.split()[1]: int(ln.split()[2]) for ln in header if ln.startswith("element")}
     nv, nf = counts.get("vertex", 0), counts.get("face", 0)
-    V = np.frombuffer(data, dtype="<f4", count=3 * nv, offset=end).reshape(-1, 3)
-    faces = np.frombuffer(data, dtype=_FACE, count=nf, offset=end + 12 * nv)
+    xyz = _vertex_dtype(header)
+    V = np.frombuffer(data, dtype=xyz, count=3 * nv, offset=end).reshape(-1, 3)
+    faces = np.frombuffer(data, dtype=_FACE, count=nf, offset=end + 3 * xyz.itemsize * nv)
     if nf and (faces["n"] != 3).any():
         raise ValueError(f"{path}: only triangle faces are supported")
     return V.astype(np.float64), faces["v"].astype(np.int64)
@@ -133,7 +143,7 @@ def write_curves(path: str | Path, vertices: np.ndarray, pieces: list[np.ndarray
         buf = io.StringIO()
         buf.write("# flatbundle nodal curves\n")
         if len(V):
-            np.savetxt(buf, V, fmt="v %.9g %.9g %.9g")
+            np.savetxt(buf, V, fmt="v %.17g %.17g %.17g")
         for p, c in zip(pieces, closed, strict=True):
             idx = np.append(p, p[0]) if c else p
             buf.write("l " + " ".join(str(int(i) + 1) for i in idx) + "\n")
@@ -144,14 +154,14 @@ def write_curves(path: str | Path, vertices: np.ndarray, pieces: list[np.ndarray
         E = _polyline_edges(pieces, closed)
         header = (
             "ply\nformat binary_little_endian 1.0\ncomment flatbundle nodal curves\n"
-            f"element vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n"
+            f"element vertex {len(V)}\n{_XYZ}"
             f"element edge {len(E)}\nproperty int vertex1\nproperty int vertex2\nend_header\n"
         )
         edges = np.empty(len(E), dtype=_EDGE)
         edges["a"], edges["b"] = E[:, 0], E[:, 1]
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             fh.write(header.encode("ascii"))
-            fh.write(V.astype("<f4").tobytes())
+            fh.write(V.astype("<f8").tobytes())
             fh.write(edges.tobytes())
         return path
     raise ValueError(f"unsupported curve format {path.suffix!r}: use .obj or .ply")
@@ -175,6 +185,7 @@ def read_curves(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     header = data[:end].decode("ascii").splitlines()
     counts = {ln.split()[1]: int(ln.split()[2]) for ln in header if ln.startswith("element")}
     nv, ne = counts.get("vertex", 0), counts.get("edge", 0)
-    V = np.frombuffer(data, dtype="<f4", count=3 * nv, offset=end).reshape(-1, 3)
-    E = np.frombuffer(data, dtype=_EDGE, count=ne, offset=end + 12 * nv)
+    xyz = _vertex_dtype(header)
+    V = np.frombuffer(data, dtype=xyz, count=3 * nv, offset=end).reshape(-1, 3)
+    E = np.frombuffer(data, dtype=_EDGE, count=ne, offset=end + 3 * xyz.itemsize * nv)
     return V.astype(np.float64), np.stack([E["a"], E["b"]], 1).astype(np.int64)
