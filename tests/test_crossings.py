@@ -69,7 +69,8 @@ def test_the_resolved_region_is_smoothed_and_nothing_else_moves(box):
     """x·y + r with node noise of the size of r: the resolved neck's rim follows the noise (a
     sawtooth of one cell). smooth_resolved moves only display vertices whose triangles all come
     from the region's tets (and one ring), by less than a cell, and flattens the sawtooth; the
-    welded surface (topology, area) is that of the zero set."""
+    welded surface (topology, welded area) is that of the zero set, while the reported area
+    is that of the smoothed surface (the one written)."""
     x, y, z = box.points.T
     rng = np.random.default_rng(7)
     f = x * y + 0.02 * np.cos(np.pi * z) + 0.01 * rng.uniform(-1, 1, len(x))
@@ -87,7 +88,11 @@ def test_the_resolved_region_is_smoothed_and_nothing_else_moves(box):
     before = _fold_angles(V0, surf.triangles, changed)
     after = _fold_angles(surf.vertices, surf.triangles, changed)
     assert np.mean(after) < 0.6 * np.mean(before)
-    assert surf.topology() == top0 and surf.area == area0
+    top1 = surf.topology()
+    assert {k: v for k, v in top1.items() if k != "area"} == {
+        k: v for k, v in top0.items() if k != "area"}  # the welded surface: the zero set's
+    assert top1["area"] == surf.area != area0  # the report's area is the smoothed surface's
+    assert abs(surf.area - area0) < 0.05 * area0
     assert smooth_resolved(surf, np.zeros(0, np.int64)) == 0  # nothing resolved: nothing moves
 
 
@@ -190,8 +195,8 @@ def test_a_two_flip_class_resolves_to_the_same_surface_on_two_meshes(borromean):
         assert top["euler_characteristic"] == sum(t["euler_characteristic"] for t in one)
         # the sheets follow the two discs up to the neck: the area is theirs to a few %
         # (shifting f itself there instead parted them along the whole crossing: −7 %)
-        union = sum(t["area"] for t in one)
-        assert abs(top["area"] - union) < 0.06 * union
+        union = sum(t["welded_area"] for t in one)
+        assert abs(top["welded_area"] - union) < 0.06 * union
 
 
 def test_one_flip_classes_are_left_as_they_are(borromean):

@@ -195,5 +195,7 @@ def test_the_seam_and_the_topology_share_one_half_edge_structure(band, monkeypat
     assert calls == []  # the seam's structure, kept on the surface
     assert not top["orientable"] and top["seam_edges"] > 0
     fresh = surface_topology(z.welded_triangles)  # builds its own
-    assert {k: top[k] for k in fresh} == fresh and calls == [len(z.welded_triangles)]
+    welded = {"vertices": "welded_vertices", "triangles": "welded_triangles"}
+    assert {k: top[welded.get(k, k)] for k in fresh} == fresh
+    assert calls == [len(z.welded_triangles)]
     assert top == {k: v for k, v in band.topology().items() if k != "crossings"}

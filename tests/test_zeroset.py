@@ -124,8 +124,8 @@ def test_plane_on_zero_nodes_drops_degenerate_triangles():
     s = zero_surface(m, m.points[:, 0] - 0.5)
     top = s.topology()
     assert top["dropped_degenerate_triangles"] > 0
-    assert top["display_triangles"] == 2 * 4 * 4  # the 32 mesh faces on x = 1/2
-    assert top["display_vertices"] == 25
+    assert top["triangles"] == 2 * 4 * 4  # the 32 mesh faces on x = 1/2
+    assert top["vertices"] == 25
 
 
 def test_p2_quadratic_gives_a_flat_plane():
@@ -181,7 +181,7 @@ def test_torus3_two_tori(shift):
     assert top["orientable"] and top["genus"] == 2 and top["boundary_loops"] == 0
     assert top["area"] == pytest.approx(2.0, abs=1e-12)
     # display duplicates the welded vertices that sit on gluing faces
-    assert top["display_vertices"] > top["vertices"] or shift == 0.0
+    assert top["vertices"] > top["welded_vertices"] or shift == 0.0
     V, F = s.vertices, s.triangles
     assert 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]),
                                 axis=1).sum() == pytest.approx(2.0, abs=1e-12)
@@ -316,10 +316,10 @@ def test_surface_files_round_trip(tmp_path):
         path = write_surface(tmp_path / f"s{suffix}", s)
         V, F = read_surface(path)
         assert np.array_equal(F, s.triangles)
-        assert np.allclose(V, s.vertices, atol=1e-6)
+        assert np.array_equal(V, s.vertices)  # float64, exactly (PLY double, OBJ %.17g)
     data = (tmp_path / "s.ply").read_bytes()
-    assert b"binary_little_endian" in data[:80]
-    assert len(data) - data.index(b"end_header\n") - 11 == 12 * len(V) + 13 * len(F)
+    assert b"binary_little_endian" in data[:80] and b"property double x" in data[:200]
+    assert len(data) - data.index(b"end_header\n") - 11 == 24 * len(V) + 13 * len(F)
     write_ply(tmp_path / "empty.ply", np.zeros((0, 3)), np.zeros((0, 3), int))
     assert read_surface(tmp_path / "empty.ply")[1].shape == (0, 3)
     with pytest.raises(ValueError, match="ply"):

@@ -14,8 +14,8 @@ core curves minus the tube radius; a surface file has no tubes: d = d_Σ): each 
 mesh REFINE × finer in a band one local edge length wide around Σ and the tubes (the tets Σ
 crosses), grading back to the current mesh elsewhere (gmsh also keeps the sizes its boundary
 triangles imply). The class is solved again. The loop stops when two successive rounds have
-the same surface topology (χ, boundary loops, components, orientability) and areas within
-``AREA_RTOL`` (relative), or after ``MAX_ROUNDS`` rounds.
+the same surface topology (χ, boundary loops, components, orientability) and areas (the zero
+set's, ``welded_area``) within ``AREA_RTOL`` (relative), or after ``MAX_ROUNDS`` rounds.
 
 What can be remeshed: generated knot / link complements (presets of type ``link-complement``
 and curve files), whose tubes (rebuilt with as many points per ring as the field's finest size
@@ -275,7 +275,7 @@ def sigma_size(surf: Any, top: dict | None = None) -> float:
     crosses, so this is the mesh size on Σ as meshed (``h_near`` is the size asked for)."""
     top = surf.topology() if top is None else top
     n = len(surf.triangles)
-    return float(np.sqrt(top["area"] / n)) if n else float("nan")
+    return float(np.sqrt(top["welded_area"] / n)) if n else float("nan")
 
 
 def _round_row(r: int, src: Source, surf: Any, spec: Any, eigen: int, h_near: float,
@@ -285,7 +285,7 @@ def _round_row(r: int, src: Source, surf: Any, spec: Any, eigen: int, h_near: fl
     return {"round": r, "tets": int(mesh.n_tets), "vertices": int(mesh.n_vertices),
             "h_near": float(h_near), "h_far": float(h_far), "h_sigma": sigma_size(surf, top),
             "critical_tets": int(n_crit),
-            **{k: top[k] for k in TOPOLOGY_KEYS}, "area": float(top["area"]),
+            **{k: top[k] for k in TOPOLOGY_KEYS}, "area": float(top["welded_area"]),
             "eigenvalue": float(spec.eigenvalues[eigen]), "seconds": round(seconds, 3)}
 
 

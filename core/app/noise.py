@@ -98,7 +98,7 @@ def noise_rows(cases: Sequence[str] = CASES, noises: Sequence[float] = (0.0, 0.1
                levels: Sequence[str] = ("coarse", "preview"), seed: int = 1,
                mesher: str = "gmsh", on_row: Callable[[dict], None] | None = None
                ) -> list[dict]:
-    """One row per case × level × noise: tets, χ, boundary loops, orientable, area, λ0, and
+    """One row per case × level × noise: tets, χ, boundary loops, orientable, area (welded), λ0 and
     the Hausdorff / mean distance (in tube radii) of the zero surface to the clean one at the
     same level (``d_clean``) and to the clean one at the finest level (``d_ref``)."""
     from .pipeline import Pipeline
@@ -121,7 +121,8 @@ def noise_rows(cases: Sequence[str] = CASES, noises: Sequence[float] = (0.0, 0.1
                        "aligned": case == "solid-torus", "mesher": mesher,
                        "tets": int(dom.mesh.n_tets),
                        **{k: top[k] for k in TOPOLOGY_KEYS},
-                       "area": float(top["area"]), "lambda0": float(res.eigenvalues[0])}
+                       "area": float(top["welded_area"]),
+                       "lambda0": float(res.eigenvalues[0])}
                 dc = surface_distance(S, clean[level])
                 row.update(hausdorff_clean=dc["hausdorff"] / r, mean_clean=dc["mean_distance"] / r)
                 row["seconds"] = round(time.perf_counter() - t0, 2)

@@ -10,7 +10,8 @@ Row format (one dict per preset × resolution × order × class; the JSON file i
 
     preset, resolution ("coarse" | "preview" | "default" | "fine" | "adaptive"), order (1 | 2),
     class (the loops it flips around, e.g. "A+B"), holonomy ("1,0,1"), tets, vertices, dofs,
-    euler_characteristic, boundary_loops, components, orientable, area, lambda0
+    euler_characteristic, boundary_loops, components, orientable, area (the zero set's:
+    ``welded_area``, before any display smoothing), lambda0
     (the eigenvalue of the chosen eigenfunction, 0-based index eigen_index: λ0 for every link
     preset), product_corr (a class flipping several generators: :func:`product_correlation`;
     else None), crossings_resolved (near-crossing regions the surface decided:
@@ -89,7 +90,7 @@ def _row(preset: str, level: str, order: int, name: str, h: tuple, mesh: Any, sp
     return {"preset": preset, "resolution": level, "order": int(order), "class": name,
             "holonomy": ",".join(map(str, h)), "tets": int(mesh.n_tets),
             "vertices": int(mesh.n_vertices), "dofs": int(spec.eigenvectors.shape[0]),
-            **{k: top[k] for k in TOPOLOGY_KEYS}, "area": float(top["area"]),
+            **{k: top[k] for k in TOPOLOGY_KEYS}, "area": float(top["welded_area"]),
             "lambda0": float(spec.eigenvalues[eigen]), "seconds": round(seconds, 3),
             "product_corr": None, "rounds": 0, "converged": True, "error": "",
             "crossings_resolved": int((top.get("crossings") or {}).get("regions_resolved", 0)),

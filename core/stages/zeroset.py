@@ -26,7 +26,9 @@ boundary only on ∂M (paper §10, the non-orientable Seifert-like bands).
       are merged away when that keeps the topology (:mod:`.slivers`), and on glued
       manifolds a welded vertex gets one copy per distinct model position (a crossing on a
       gluing face sits at two places of the fundamental domain), so every display triangle
-      carries the geometry of the tet it was cut from.
+      carries the geometry of the tet it was cut from. It is what :meth:`ZeroSurface.topology`
+      reports as ``vertices`` / ``triangles`` / ``area``; every vertex of it is used, and its
+      boundary vertices stay where they were cut (on ∂M, or on a gluing face).
 * Orientation: inside a tet each triangle's normal points towards positive local values; then
   each component is reoriented coherently (from its lowest triangle) using the orientation
   double cover, on a non-orientable one across every edge but a shortest seam (:mod:`.seam`).
@@ -43,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from ..mesh.metric import EUCLIDEAN
 from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
 from .elements import node_positions, p2_cells, reference_nodes
 from .fem import tet_dofs
@@ -124,34 +127,52 @@ class ZeroSurface:
 
     @property
     def area(self) -> float:
+        """Area of the display surface (the one written to files) in the mesh metric."""
+        F = np.asarray(self.triangles, dtype=np.int64).reshape(-1, 3)
+        if not len(F):
+            return 0.0
+        metric = EUCLIDEAN if self.mesh is None else self.mesh.metric
+        return float(_triangle_areas(np.asarray(self.vertices, dtype=np.float64)[F],
+                                     metric).sum())
+
+    @property
+    def welded_area(self) -> float:
+        """Area of the zero set as marched (the welded surface's triangles), in the metric."""
         return float(self.triangle_areas.sum())
 
     def topology(self) -> dict[str, Any]:
-        """Topology of the welded surface (JSON-ready, computed once). Keys: vertices,
-        triangles (welded counts, so χ = V - E + F), area, euler_characteristic,
-        boundary_loops, components, orientable, genus (sum over orientable components of
-        (2 - χ_c - b_c)/2) and/or crosscaps (sum over non-orientable components of
-        2 - χ_c - b_c), watertight, boundary_on_dM, display_vertices, display_triangles,
+        """The report of the surface (JSON-ready). ``vertices``, ``triangles`` and ``area``
+        are those of the display surface, the one written to files and shown (its area in the
+        mesh metric: for the Euclidean one, the file's own area); the welded surface's counts
+        and area are ``welded_vertices``, ``welded_triangles`` (χ = V - E + F on them) and
+        ``welded_area``. All topology is the welded surface's (computed once):
+        euler_characteristic, boundary_loops, components, orientable, genus (sum over
+        orientable components of (2 - χ_c - b_c)/2) and/or crosscaps (sum over non-orientable
+        components of 2 - χ_c - b_c), watertight, boundary_on_dM; and
         dropped_degenerate_triangles, merged_sliver_triangles, seam_length and seam_edges
         (length and edge count of the orientation seam, 0 when orientable),
-        max_weld_discrepancy, order. The mean curvature of the display surface is separate:
-        :func:`.curvature.surface_curvature`."""
+        max_weld_discrepancy, order. On a non-glued mesh the display surface has this topology
+        too; on a glued one it is cut along the fundamental domain's faces (a vertex per
+        position), so only its counts and area are the file's. The mean curvature of the
+        display surface is separate: :func:`.curvature.surface_curvature`."""
         if self._topology is None:
             top, bedges = topology_and_boundary(self.welded_triangles, self.welded_edges)
-            top["area"] = self.area
+            top = {"welded_vertices": top.pop("vertices"),
+                   "welded_triangles": top.pop("triangles"), "welded_area": self.welded_area,
+                   **top}
             top["boundary_on_dM"] = self._boundary_on_dM(bedges)
-            top.update(display_vertices=int(len(self.vertices)),
-                       display_triangles=int(len(self.triangles)),
-                       dropped_degenerate_triangles=int(self.dropped_degenerate_triangles),
+            top.update(dropped_degenerate_triangles=int(self.dropped_degenerate_triangles),
                        merged_sliver_triangles=int(self.merged_sliver_triangles),
                        seam_length=float(self.seam_length),
                        seam_edges=int(len(self.seam_edges)),
                        max_weld_discrepancy=float(self.max_weld_discrepancy),
                        order=int(self.order))
-            if self.crossings is not None:
-                top["crossings"] = self.crossings
             self._topology = top
-        return dict(self._topology)
+        out = {"vertices": int(len(self.vertices)), "triangles": int(len(self.triangles)),
+               "area": self.area, **self._topology}  # display positions may move (smoothing)
+        if self.crossings is not None:
+            out["crossings"] = self.crossings
+        return out
 
     def _boundary_on_dM(self, bedges: np.ndarray) -> bool:
         """Every boundary edge's two crossings have node pairs spanning a boundary triangle of M
@@ -361,6 +382,7 @@ def march_tets(mesh: TetMesh, nodes: np.ndarray, v: np.ndarray, s: np.ndarray, X
     dverts = P.reshape(-1, 3)[dfirst]
     kept = np.flatnonzero(good)
     dverts, dtri_k, k2 = merge_slivers(dverts, dtri[kept])
+    dverts, dtri_k = _used_vertices(dverts, dtri_k)
     kept = kept[k2]
     return ZeroSurface(vertices=dverts, triangles=dtri_k, welded_triangles=wtri,
                        welded_keys=wkeys, triangle_tets=tet, triangle_areas=areas, order=order,
@@ -369,6 +391,16 @@ def march_tets(mesh: TetMesh, nodes: np.ndarray, v: np.ndarray, s: np.ndarray, X
                        merged_sliver_triangles=int(good.sum() - kept.size),
                        display_index=kept, seam_edges=seam,
                        seam_length=seam_len, welded_edges=edges)
+
+
+def _used_vertices(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(V', F')`` without the vertices no triangle uses (those of dropped triangles only)."""
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    if used.all():
+        return V, F
+    new = np.cumsum(used) - 1
+    return V[used], new[F]
 
 
 def _unique_rows_index(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
