@@ -30,13 +30,16 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 FIXTURES = Path(__file__).parent / "fixtures"
-#: (argument, extra CLI options, job source): the solid torus, a box minus a solid torus (the
-#: unknot's complement), a knot preset at coarse, a surface file (the solid it bounds)
+#: (argument, extra CLI options): the solid torus, a box minus a solid torus (the unknot's
+#: complement), a knot preset at coarse, a surface file (the solid it bounds), more fixtures
 INPUTS = {
     "solid-torus": (str(FIXTURES / "solid-torus.npz"), []),
     "box-minus-torus": (str(FIXTURES / "unknot.npz"), []),
     "trefoil-preset": ("trefoil", ["--resolution", "coarse"]),
     "torus-stl": (str(FIXTURES / "surfaces" / "torus.stl"), ["--resolution", "coarse"]),
+    # the sliver merge used to pull boundary vertices 2e-4 × size off ∂M on these two
+    "unknot-outer": (str(FIXTURES / "unknot-outer.npz"), []),
+    "double-torus-cube": (str(FIXTURES / "double-torus-cube.npz"), []),
 }
 TOPOLOGY = ("euler_characteristic", "boundary_loops", "components", "orientable")
 
@@ -185,6 +188,18 @@ def test_cli_surface_writes_what_it_reports(name, order, tmp_path, capsys, bound
         check(V, F, out, boundaries[name])
 
 
+@pytest.mark.parametrize("how", [["--cut"], ["--phases", "0.5"],
+                                 ["--phases", "0.5", "--order", "2"]])
+def test_cli_cut_and_real_character_surfaces_write_what_they_report(how, tmp_path, capsys,
+                                                                  boundaries):
+    """The harmonic cut and a character's real zero surface (phase ½) go through the same
+    writer and report."""
+    out = _cli(capsys, "surface", INPUTS["box-minus-torus"][0], *how, "--k", "4",
+               "--out", str(tmp_path / "s.ply"))
+    V, F = read_ply(Path(out["file"]))
+    check(V, F, out, boundaries["box-minus-torus"])
+
+
 def test_cli_surface_on_a_glued_manifold_writes_its_counts_and_area(tmp_path, capsys):
     """torus3: the file is cut along the cube's faces (more vertices than the welded surface),
     its counts and area are the report's."""
@@ -245,3 +260,30 @@ def test_addon_mesh_is_what_it_reports(blender, name, order, boundaries):
                 boundaries[name], rel=1e-6, area_rtol=1e-5)
     assert (s.euler_characteristic, s.boundary_loops, s.components, s.orientable) == tuple(
         own[k] for k in TOPOLOGY)
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_smoothed_resolved_surface_is_written_as_reported(order, tmp_path):
+    """A resolved fold (f = xy + small, as in test_crossings) is smoothed on display: the report
+    taken after that is the smoothed file's (area included), and its boundary stays on the
+    box's faces."""
+    from flatbundle.core.mesh.structured import box_mesh
+    from flatbundle.core.mesh.surface_io import write_surface
+    from flatbundle.core.stages.crossings import resolve_crossings, smooth_resolved
+    from flatbundle.core.stages.elements import node_positions
+    from flatbundle.core.stages.fem import tet_dofs
+    from flatbundle.core.stages.zeroset import zero_surface
+
+    box = box_mesh((6, 6, 12), size=(2.0, 2.0, 4.0), origin=(-1.03, -0.97, -2.0))
+    nodes, ndof = tet_dofs(box, order)
+    X = np.zeros((ndof, 3))
+    X[nodes.ravel()] = node_positions(box.corners, order).reshape(-1, 3)
+    x, y, z = X.T
+    rng = np.random.default_rng(7)
+    f = x * y + 0.02 * np.cos(np.pi * z) + 0.01 * rng.uniform(-1, 1, ndof)
+    res = resolve_crossings(box, f, order=order)
+    surf = zero_surface(box, res.values, order=order)
+    assert res.resolved and smooth_resolved(surf, res.region_nodes) > 0
+    V, F = read_ply(write_surface(tmp_path / "s.ply", surf))
+    T = _boundary_triangles(box.points, box.tets)
+    check(V, F, surf.topology(), (T, 4.0, False))
