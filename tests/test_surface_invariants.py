@@ -200,6 +200,14 @@ def test_cli_cut_and_real_character_surfaces_write_what_they_report(how, tmp_pat
     check(V, F, out, boundaries["box-minus-torus"])
 
 
+def test_cli_cocycle_file_has_the_reported_counts(tmp_path, capsys):
+    out = _cli(capsys, "surface", INPUTS["solid-torus"][0], "--k", "4",
+               "--cocycle-out", str(tmp_path / "c.ply"))
+    V, F = read_ply(Path(out["cocycle"]["file"]))
+    assert (len(V), len(F)) == (out["cocycle"]["vertices"], out["cocycle"]["triangles"])
+    assert len(np.unique(F)) == len(V)
+
+
 def test_cli_surface_on_a_glued_manifold_writes_its_counts_and_area(tmp_path, capsys):
     """torus3: the file is cut along the cube's faces (more vertices than the welded surface),
     its counts and area are the report's."""

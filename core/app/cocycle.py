@@ -33,12 +33,14 @@ class CocycleSurface:
 
     def topology(self) -> dict[str, Any]:
         """χ, boundary loops, components and orientability of the welded support (the rules of
-        :func:`..stages.zeroset.surface_topology`), and its triangle count."""
+        :func:`..stages.zeroset.surface_topology`), and the vertex and triangle counts of the
+        display surface (the one written: a vertex per position on glued meshes)."""
         if self._topology is None:
             from ..stages.zeroset import TOPOLOGY_KEYS, surface_topology
 
             top = surface_topology(self.welded_triangles)  # the empty support included
-            self._topology = {"triangles": int(len(self.support)),
+            self._topology = {"vertices": int(len(self.vertices)),
+                              "triangles": int(len(self.triangles)),
                               **{k: top[k] for k in TOPOLOGY_KEYS}}
         return dict(self._topology)
 
