@@ -33,7 +33,7 @@ def test_surface_phases_writes_nodal_curves(capsys, tmp_path, suffix):
     V, E = read_curves(out["file"])
     assert len(E) == out["nodal_segments"]  # one edge per segment (a knot complement: no jumps)
     length = np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1).sum()
-    assert length == pytest.approx(out["nodal_length"], rel=1e-6)  # float32 vertices
+    assert length == pytest.approx(out["nodal_length"], rel=1e-12)  # float64 vertices
     if suffix == ".obj":
         lines = [ln for ln in (tmp_path / "n.obj").read_text().splitlines() if ln[:2] == "l "]
         assert len(lines) == out["nodal_arcs"]  # one polyline per arc

@@ -326,8 +326,10 @@ def smooth_resolved(surf: ZeroSurface, region_nodes: np.ndarray,
     zero). Taubin λ|μ steps (:func:`.curvature.taubin_smooth`) move the display vertices of the
     triangles cut from the tets around those nodes (and one ring more), a vertex only when all
     its triangles are there, so the rest of the surface and the region's rim stay exactly
-    where they were. Only positions change: the welded surface, its topology, area and seam
-    are those of the zero set."""
+    where they were (boundary vertices of the display surface never move: they stay on ∂M).
+    Only positions change: the welded surface, its topology, ``welded_area`` and seam are those
+    of the zero set; the reported ``area`` (:meth:`.zeroset.ZeroSurface.topology`) is the
+    smoothed surface's, as it is written."""
     mesh = surf.mesh
     region_nodes = np.asarray(region_nodes, np.int64)
     if mesh is None or not region_nodes.size or not len(surf.triangles) or iterations <= 0:
