@@ -390,3 +390,17 @@ def test_first_twisted_eigenfunction_of_a_thin_half_turn_torus_is_a_mobius_band(
     check_common(s, top)
     assert top["components"] == 1 and top["euler_characteristic"] == 0
     assert top["boundary_loops"] == 1 and not top["orientable"] and top["crosscaps"] == 1
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_display_surface_has_no_stray_vertex_on_exact_zeros(order):
+    """Values in {-1, 0, 1}: many crossings merge into zero nodes and their zero-area triangles
+    are dropped; a vertex only those used is not kept (files and the report count used ones)."""
+    m = box_mesh(5)
+    rng = np.random.default_rng(0)
+    ndof = m.n_vertices + (len(m.edges) if order == 2 else 0)
+    for _ in range(10):
+        s = zero_surface(m, rng.integers(-1, 2, ndof).astype(float), order=order)
+        top = s.topology()
+        assert len(np.unique(s.triangles)) == len(s.vertices) == top["vertices"]
+        assert top["triangles"] == len(s.triangles)
