@@ -200,6 +200,18 @@ def test_cli_cut_and_real_character_surfaces_write_what_they_report(how, tmp_pat
     check(V, F, out, boundaries["box-minus-torus"])
 
 
+def test_cli_sweep_step_files_have_the_reported_area_and_topology(tmp_path, capsys,
+                                                                 boundaries):
+    """``sweep --out``: a real step (phase ½) writes its surface; the step's row reports it."""
+    out = _cli(capsys, "sweep", INPUTS["solid-torus"][0], "--phase-range", "0.5,0.5",
+               "--steps", "1", "--k", "4", "--out", str(tmp_path))
+    step = out["steps"][0]
+    V, F = read_ply(Path(step["file"]))
+    own = check(V, F, {**step, "vertices": len(V), "triangles": len(F), "components": 1,
+                       "area": step["surface_area"]}, boundaries["solid-torus"])
+    assert own["components"] == 1
+
+
 def test_cli_cocycle_file_has_the_reported_counts(tmp_path, capsys):
     out = _cli(capsys, "surface", INPUTS["solid-torus"][0], "--k", "4",
                "--cocycle-out", str(tmp_path / "c.ply"))
