@@ -27,9 +27,41 @@ class Metric:
     name: str = "euclidean"
     params: tuple[float, ...] = ()
 
+    def __post_init__(self) -> None:
+        """The rule: a known name; euclidean takes no parameter, the others at most one, a
+        radius R that is finite and positive (a NaN would reach every matrix as a warning)."""
+        if self.name not in METRIC_NAMES:
+            raise ValueError(f"unknown metric {self.name!r}; use {', '.join(METRIC_NAMES)}")
+        most = 0 if self.name == "euclidean" else 1
+        if len(self.params) > most:
+            raise ValueError(f"the {self.name} metric takes {most} parameter(s), got "
+                             f"{len(self.params)}: {list(self.params)}")
+        bad = [p for p in self.params if not (np.isfinite(p) and p > 0)]
+        if bad:
+            raise ValueError(f"the {self.name} metric's radius must be a finite positive "
+                             f"number, got {bad[0]}")
+
     @property
     def is_euclidean(self) -> bool:
         return self.name == "euclidean"
+
+    def distance(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Geodesic distance between points (..., 3) and (..., 3), in units of R (straight
+        segments are geodesics in all three models, so this is an edge's length / R). With
+        w = |x - y|² and c = |x × y|² (x, y scaled by 1/R): hyperbolic sinh d =
+        √(w - c) / √((1-|x|²)(1-|y|²)), spherical tan d = √(w + c) / (1 + x·y)."""
+        R = self.params[0] if self.params else 1.0
+        x = np.asarray(x, np.float64) / R
+        y = np.asarray(y, np.float64) / R
+        w = np.einsum("...i,...i->...", x - y, x - y)
+        if self.name == "euclidean":
+            return np.sqrt(w)
+        xy = np.cross(x, y)
+        c = np.einsum("...i,...i->...", xy, xy)
+        if self.name == "hyperbolic-klein":
+            den = (1 - np.einsum("...i,...i->...", x, x)) * (1 - np.einsum("...i,...i->...", y, y))
+            return np.arcsinh(np.sqrt(np.clip(w - c, 0, None) / np.clip(den, 1e-300, None)))
+        return np.arctan2(np.sqrt(w + c), 1 + np.einsum("...i,...i->...", x, y))
 
     def tensor(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)
@@ -49,6 +81,8 @@ class Metric:
         raise ValueError(f"unknown metric {self.name!r}")
 
 
+#: the metrics a :class:`Metric` can be
+METRIC_NAMES = ("euclidean", "hyperbolic-klein", "spherical-gnomonic")
 EUCLIDEAN = Metric()
 
 
@@ -64,8 +98,4 @@ def spherical_gnomonic(radius: float = 1.0) -> Metric:
 
 def metric_from_spec(name: str, params: list[float] | tuple[float, ...] = ()) -> Metric:
     """Rebuild a metric from its serialized ``name`` and ``params`` (as stored in .npz)."""
-    if name not in ("euclidean", "hyperbolic-klein", "spherical-gnomonic"):
-        raise ValueError(
-            f"unknown metric {name!r}; use euclidean, hyperbolic-klein or spherical-gnomonic"
-        )
     return Metric(name, tuple(float(p) for p in params))

@@ -47,6 +47,10 @@ from .rows import (
 from .starlinks import VertexStars, edge_star_links, vertex_stars
 from .volumes import _edge_rows, _edge_vectors, _longest_edges, _volumes, signed_volumes
 
+#: glued triangles are congruent when their edge lengths in the two tets agree to this
+#: fraction of the longest (the presets' fundamental domains agree to round-off)
+CONGRUENCE_RTOL = 1e-6
+
 
 @dataclass(frozen=True, eq=False)
 class TetMesh:
@@ -153,10 +157,46 @@ class TetMesh:
         mesh.__dict__["euclidean_volumes"] = np.abs(vol)
         mesh.__dict__["_sorted_rows"] = (cols, perm)
         mesh._check_duplicates(corners)
+        if glued:
+            mesh._check_congruent()
         if check_manifold:
             mesh.check_manifold()
             object.__setattr__(mesh, "validated", True)  # frozen: set once, here only
         return mesh
+
+    def glued_face_mismatch(self) -> tuple[np.ndarray, np.ndarray]:
+        """(tets, mismatch): for every triangle shared by two tets, the first tet and the
+        largest difference of the triangle's three edge lengths (geodesic, :meth:`.Metric.
+        distance`) between the two tets' corner coordinates, relative to the longest of them;
+        0 when the face pairing is an isometry there."""
+        _, _, order, starts = self._triangles
+        counts = np.diff(starts, append=order.size)
+        s = np.stack([order[starts[counts == 2]], order[starts[counts == 2] + 1]])  # (2, k)
+        t, i = s // 4, s % 4
+        loc = LOCAL_FACES[i]  # (2, k, 3)
+        ids = self.tets[t[..., None], loc]
+        by_id = np.argsort(ids, axis=2)  # the same vertex in both tets, column by column
+        xyz = self.corners[t[..., None], np.take_along_axis(loc, by_id, axis=2)]  # (2,k,3,3)
+        a, b = xyz[:, :, [0, 0, 1]], xyz[:, :, [1, 2, 2]]
+        lengths = self.metric.distance(a, b)  # (2, k, 3)
+        scale = np.maximum(lengths.max(axis=(0, 2)), 1e-300)
+        return t[0], np.abs(lengths[0] - lengths[1]).max(axis=1) / scale
+
+    def _check_congruent(self) -> None:
+        """The rule for a glued mesh: two tets that share a triangle give it congruent
+        corner coordinates (the face pairing is an isometry), within ``CONGRUENCE_RTOL``."""
+        tets, mismatch = self.glued_face_mismatch()
+        bad = np.flatnonzero(mismatch > CONGRUENCE_RTOL)
+        if bad.size:
+            worst = bad[np.argmax(mismatch[bad])]
+            raise MeshError(
+                f"{_count(bad.size, 'triangle', 'triangles')} of the glued mesh get "
+                "corner coordinates that are not congruent in the two tets sharing it (edge "
+                f"lengths differ by up to {mismatch[worst]:.3g} of the longest, above "
+                f"{CONGRUENCE_RTOL:g}), e.g. near "
+                f"{_near(self.corners[tets[worst]])}: the face pairing is not an isometry of "
+                "the corner coordinates; fix them or the gluing",
+                detail=_name_some(tets[bad], "tets"))
 
     def _check_duplicates(self, corners) -> None:
         """Raise if two tets have the same 4 vertices (``corners()``: where, for the message).
