@@ -57,14 +57,24 @@ def _merge(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return V, inv.reshape(-1, 3).astype(np.int64)
 
 
+#: the bytes an ASCII STL is made of (printable ASCII and whitespace)
+_TEXT_BYTES = bytes(range(32, 127)) + b"\t\n\r\x0b\x0c"
+
+
 def _read_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Binary when the size is 84 + 50 n (n: the count at byte 80); ASCII when every byte is
+    text and it starts with "solid"; a binary file of another size (whatever its 80-byte
+    header says, often "solid ...") is truncated or damaged."""
     data = path.read_bytes()
-    if len(data) >= 84:
-        n = int(np.frombuffer(data, "<u4", 1, 80)[0])
-        if len(data) == 84 + 50 * n:
-            rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
-            return _merge(np.frombuffer(data, rec, n, 84)["v"].astype(np.float64))
-    text = data.decode("ascii", errors="replace")
+    n = int(np.frombuffer(data, "<u4", 1, 80)[0]) if len(data) >= 84 else None
+    if n is not None and len(data) == 84 + 50 * n:
+        rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+        return _merge(np.frombuffer(data, rec, n, 84)["v"].astype(np.float64))
+    if data.translate(None, _TEXT_BYTES):  # not text: a binary STL of the wrong size
+        size = f"{84 + 50 * n} bytes for its {n} triangles" if n is not None else "84 bytes"
+        raise ValueError(f"a binary STL that is truncated or damaged: it has {len(data)} bytes, "
+                         f"its header calls for {size}")
+    text = data.decode("ascii")
     if not text.lstrip().startswith("solid"):
         raise ValueError("neither binary STL (size does not match its triangle count) nor "
                          "ASCII STL")
@@ -220,9 +230,15 @@ def read_polylines(path: str | Path) -> list[np.ndarray]:
         if len(c) > 1 and np.allclose(c[0], c[-1]):
             c = c[:-1]
         if len(c):
-            if len(c) < 3 or not np.isfinite(c).all():
-                raise MeshError(f"{path}: component {len(curves) + 1} has {len(c)} points; a "
-                                "closed curve needs at least 3 finite points")
+            k = len(curves) + 1
+            if not np.isfinite(c).all():
+                bad = c[~np.isfinite(c).all(axis=1)][0].tolist()
+                raise MeshError(f"{path}: component {k} has a point with a coordinate that "
+                                f"is not a finite number ({bad}); every coordinate must be one")
+            distinct = len(np.unique(c, axis=0))
+            if distinct < 3:
+                raise MeshError(f"{path}: component {k} has {len(b)} points, {distinct} of "
+                                "them distinct; a closed curve needs at least 3 distinct points")
             curves.append(c)
     if not curves:
         raise MeshError(f"{path}: the file has no points")

@@ -9,6 +9,26 @@ from ..mesh.tetmesh import MeshError
 from ..mesh.trisurf import face_vectors
 from .surfaces import sphere_surface
 
+#: the largest margin of a container (a fraction of the surfaces' size on every side): the
+#: container's side is then 201 × theirs. fTetWild's envelope (1e-3 of the container's
+#: diagonal) is then a third of the surfaces' size, and gmsh loses a unit sphere in a box of
+#: margin 1e5 (it meshes the box alone: one boundary component, not two); up to 1e4 it holds.
+MAX_MARGIN = 100.0
+
+
+def check_margin(margin: float) -> float:
+    """``margin`` as a float when it is finite and in (0, ``MAX_MARGIN``]; else a
+    :class:`MeshError` with the value and the limit (a huge margin is not a resolution
+    problem: the surfaces become a speck the mesher cannot follow)."""
+    m = float(margin)
+    if not 0 < m < float("inf"):
+        raise MeshError(f"the margin must be a finite positive number, got {margin}")
+    if m > MAX_MARGIN:
+        raise MeshError(f"the margin {m:g} is too large (at most {MAX_MARGIN:g} times the size "
+                        "of what the container holds): that would be a speck in it that no "
+                        "mesher follows; use a smaller margin")
+    return m
+
 
 def _bounds(surfaces) -> tuple[np.ndarray, np.ndarray]:
     P = np.concatenate([np.asarray(V, float) for V, _ in surfaces])
@@ -21,9 +41,10 @@ def container_box(surfaces, margin: float = 0.25, margin_abs: float | None = Non
     ``margin`` × its largest side on every side; checked to contain the surfaces."""
     lo, hi = _bounds(surfaces)
     if box is None:
-        m = margin_abs if margin_abs is not None else margin * float((hi - lo).max())
-        if m <= 0:
-            raise MeshError(f"box margin must be positive, got {m}")
+        m = margin_abs if margin_abs is not None else check_margin(margin) * float(
+            (hi - lo).max())
+        if not 0 < m < float("inf"):
+            raise MeshError(f"box margin must be a finite positive number, got {m}")
         return lo - m, hi + m
     blo, bhi = np.asarray(box[0], float), np.asarray(box[1], float)
     gap = min((lo - blo).min(), (bhi - hi).min())
@@ -57,7 +78,7 @@ def container_ball(surfaces, radius: float | None = None, center=None, margin: f
     P = np.concatenate([np.asarray(V, float) for V, _ in surfaces])
     far = float(np.linalg.norm(P - c, axis=1).max())
     if radius is None:
-        radius = (1 + margin) * far
+        radius = (1 + check_margin(margin)) * far
     if far >= icosphere_inradius(radius, subdivisions):
         raise MeshError(f"the surface reaches outside its ball (radius {radius:g}, farthest "
                         f"surface point {far:g} from the center); enlarge the ball")

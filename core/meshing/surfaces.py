@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..mesh.errors import count_of, name_some
 from ..mesh.tetmesh import MeshError
 from ..mesh.trisurf import flat_triangles
 from . import knots as kn
@@ -121,9 +122,11 @@ def _edge_defect(what: str, state: str, keys: np.ndarray, how: str, V: np.ndarra
                      f"{np.round(V[a], 4).tolist()}); {fix}", detail=f"edge {[a, b]}")
 
 
-def check_closed_surface(V: np.ndarray, F: np.ndarray, what: str = "surface") -> None:
-    """Raise :class:`MeshError` unless (V, F) is a closed, consistently oriented, manifold
-    triangle surface with finite coordinates and non-degenerate triangles."""
+def check_surface_arrays(V: np.ndarray, F: np.ndarray, what: str = "surface"
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """(V, F) as arrays after the checks any computation on them needs first: shapes V (n,3)
+    and F (k,3) with k >= 4, indices in range, every coordinate finite (a NaN or inf would
+    reach numpy as a warning before any message). Raises :class:`MeshError`."""
     V = np.asarray(V, float)
     F = np.asarray(F)
     if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) < 4:
@@ -131,8 +134,18 @@ def check_closed_surface(V: np.ndarray, F: np.ndarray, what: str = "surface") ->
                         f"{V.shape}, {F.shape}")
     if F.min() < 0 or F.max() >= len(V):
         raise MeshError(f"{what}: triangle vertex index out of range")
-    if not np.isfinite(V).all():
-        raise MeshError(f"{what}: coordinates contain NaN or infinity")
+    bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
+    if len(bad):
+        raise MeshError(f"{what}: {count_of(len(bad), 'vertex has', 'vertices have')} a "
+                        f"coordinate that is not a finite number (the first: "
+                        f"{V[bad[0]].tolist()})", detail=name_some(bad, "vertices"))
+    return V, F
+
+
+def check_closed_surface(V: np.ndarray, F: np.ndarray, what: str = "surface") -> None:
+    """Raise :class:`MeshError` unless (V, F) is a closed, consistently oriented, manifold
+    triangle surface with finite coordinates and non-degenerate triangles."""
+    V, F = check_surface_arrays(V, F, what)
     bad = flat_triangles(V, F)
     if len(bad):
         raise MeshError(f"{what} has {len(bad)} faces of zero area (e.g. near "

@@ -26,10 +26,17 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mesh.domain import Domain
+from ..mesh.errors import count_of
 from ..mesh.tetmesh import MeshError
 from . import domains as dm
+from .containers import check_margin
 from .repair import flip_flat_triangles
-from .surfaces import _check_input_surface, check_self_intersection, surface_components
+from .surfaces import (
+    _check_input_surface,
+    check_self_intersection,
+    check_surface_arrays,
+    surface_components,
+)
 
 DOMAINS = ("solid", "box", "ball")
 #: a clean surface whose median edge is shorter than this × the resolution's edge length h is
@@ -147,6 +154,26 @@ def check_solid_connected(V: np.ndarray, F: np.ndarray, name: str) -> None:
         raise MeshError(f"the surface of {name!r} has {n} separate pieces that do not nest, so "
                         "the solid they bound is not connected; use --domain box or ball for "
                         "their complement, or mesh each piece on its own")
+    check_shell_orientation(V, F, lab, inside.sum(axis=1), name)
+
+
+def check_shell_orientation(V: np.ndarray, F: np.ndarray, lab: np.ndarray,
+                            depth: np.ndarray, name: str) -> None:
+    """The rule for a solid bounded by nested shells: a shell inside an even number of others
+    faces outward (encloses a positive volume), one inside an odd number (a cavity's wall)
+    faces inward, into the cavity. :class:`MeshError` naming the first shell that does not."""
+    from .knots import enclosed_volume
+
+    for i in np.argsort(depth, kind="stable"):
+        vol = enclosed_volume(V, F[lab == i])
+        if (vol > 0) != (depth[i] % 2 == 0):
+            where = np.round(V[F[lab == i][0, 0]], 4).tolist()
+            faces = "outward" if vol > 0 else "inward"
+            raise MeshError(
+                f"the surface of {name!r}: the shell through {where}, inside "
+                f"{count_of(int(depth[i]), 'other shell', 'other shells')}, faces {faces}; a "
+                "solid with a cavity needs the cavity's wall facing into the cavity (the "
+                "opposite way to the shell around it): flip that shell's normals")
 
 
 def _fast_path_reason(which: str, n_components: int, mesher: str) -> tuple[str, str]:
@@ -239,10 +266,9 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
         if mesher == "tetwild":
             raise MeshError("a size field needs the gmsh mesher, not fTetWild")
         mesher = "gmsh"
-    if not margin > 0:
-        raise MeshError(f"the margin must be positive, got {margin}")
-    V = np.asarray(V, np.float64)
-    F = np.asarray(F, np.int64)
+    margin = check_margin(margin)
+    V, F = check_surface_arrays(V, F, f"the surface of {name!r}")
+    V, F = V.astype(np.float64), F.astype(np.int64)
     t0 = time.perf_counter()
     F, flipped = flip_flat_triangles(V, F)
     F, ncomp = check_user_surface(V, F, name)
