@@ -31,7 +31,6 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
                write: bool = True, crossings: str = "resolve") -> dict:
     """Run ``name`` end to end and write its outputs into ``out``; returns the report.
     ``write=False``: compute only (a non-root MPI rank of ``--solver slepc``)."""
-    from ..mesh.files import save_mesh
     from ..mesh.surface_io import write_surface
     from .sources import open_source
 
@@ -83,7 +82,7 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
     if not write:
         return report
     write_all(files, {"surface": lambda p: write_surface(p, result.surface),
-                      "mesh": lambda p: save_mesh(pipe.mesh, p),
+                      "mesh": lambda p: src.save(p),
                       "report": lambda p: p.write_text(text)})
     return report
 

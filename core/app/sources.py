@@ -28,6 +28,7 @@ class Source:
 
     domain: Domain
     preset: Any = None
+    flip: tuple[str, ...] | str | None = None  #: a saved mesh's class (:meth:`save`)
 
     @property
     def name(self) -> str:
@@ -39,7 +40,7 @@ class Source:
         or "none"; "all" (every generator) for other sources."""
         p = self.preset
         if p is None:
-            return "all"
+            return "all" if self.flip is None else self.flip
         if p.flip_mode != "names":
             return p.flip_mode
         names = self.domain.component_names
@@ -47,6 +48,25 @@ class Source:
 
     def pipeline(self, **kw: Any) -> Pipeline:
         return Pipeline(self.domain, default_flip=self.default_flip, **kw)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the mesh (:func:`..mesh.files.save_mesh`); an .npz keeps the named loops and
+        the class, so :func:`open_mesh` of it names classes as this source does."""
+        from ..mesh.files import save_mesh
+
+        d = self.domain
+        return save_mesh(d.mesh, path, d.loops, d.component_names, self.default_flip)
+
+
+def open_mesh(path: str | Path) -> Source:
+    """A mesh file as a source, with the named loops and class an .npz of :meth:`Source.save`
+    keeps."""
+    from dataclasses import replace
+
+    from ..mesh.files import load_named_mesh
+
+    mesh, loops, names, flip = load_named_mesh(path)
+    return Source(replace(Domain.of_mesh(mesh), loops=loops, component_names=names), flip=flip)
 
 
 def _glued_names() -> list[str]:
@@ -91,19 +111,20 @@ def open_source(arg: str, resolution: str | None = None, domain: str | None = No
     if domain is not None or margin is not None:
         raise UsageError("--domain and --margin apply to surface files "
                          f"({', '.join(SURFACE_SUFFIXES)}), not to {arg!r}")
-    if path.exists():
-        from ..mesh.files import load_mesh
-
-        return Source(Domain.of_mesh(load_mesh(path)))
-    if arg in _preset_names():
+    if not path.suffix and arg in _preset_names():  # a name without a suffix: a name first
         from .presets import build_preset_domain, load_preset
 
         preset = load_preset(arg)
         return Source(build_preset_domain(preset, resolution=resolution), preset)
-    if arg in _glued_names():
+    if not path.suffix and arg in _glued_names():
         from ..manifolds.catalog import glued_domain
 
         return Source(glued_domain(arg, resolution))
+    if path.exists():
+        if resolution is not None:
+            raise UsageError(f"{arg!r} is a mesh already: the resolution {resolution!r} "
+                             "applies to presets, glued names, surface and curve files")
+        return open_mesh(path)
     if path.suffix:
         raise MeshError(f"mesh file not found: {arg}")
     raise UsageError(f"{arg!r} is neither a mesh file nor a known domain name; known names: "
@@ -198,9 +219,7 @@ def source_from_spec(spec: dict) -> Source:
     if kind == "curves":
         return _curves_from_spec(spec, source, resolution)
     if kind == "mesh":
-        from ..mesh.files import load_mesh
-
-        return Source(Domain.of_mesh(load_mesh(source["path"])))
+        return open_mesh(source["path"])
     raise UsageError("The job names no source: give a preset, a surface, curves or a mesh "
                      "file.")
 

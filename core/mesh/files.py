@@ -23,7 +23,7 @@ import numpy as np
 from ..atomic import atomic_path
 from .tetmesh import MeshError, TetMesh
 
-__all__ = ["load_mesh", "save_mesh"]
+__all__ = ["load_mesh", "load_named_mesh", "save_mesh"]
 
 
 NPZ_CONTENT = ("a NumPy archive (numpy.savez) with arrays 'points' (n,3) and 'tets' (m,4), "
@@ -126,8 +126,6 @@ def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
     """Read a tet mesh: ``.npz`` (``points``, ``tets``, optional ``corner_coords``, ``metric``,
     ``metric_params``) or any volume format meshio reads (``.vtu``, ``.msh``, ``.mesh``, ...).
     Every unreadable file raises :class:`MeshError` (one line saying what the file should be)."""
-    from .metric import metric_from_spec
-
     path = Path(path)
     if not path.exists():
         raise MeshError(f"mesh file not found: {path}")
@@ -135,18 +133,7 @@ def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
         raise MeshError(f"{path} is a folder, not a mesh file")
     name = path.stem
     if path.suffix == ".npz":
-        z = _read_npz(path)
-        metric = None
-        if "metric" in z:
-            params = z["metric_params"].tolist() if "metric_params" in z else []
-            metric = metric_from_spec(str(z["metric"]), params)
-        if check_manifold:
-            trusted = _trusted_npz_mesh(z, metric, name)
-            if trusted is not None:
-                return trusted
-        return _validated(path, lambda: TetMesh.from_arrays(
-            z["points"], z["tets"], corner_coords=z.get("corner_coords"), metric=metric,
-            name=name, check_manifold=check_manifold))
+        return _npz_mesh(_read_npz(path), path, check_manifold)
     m = _meshio_read(path)
     blocks = [c.data for c in m.cells if c.type == "tetra"]
     if not blocks:
@@ -159,6 +146,26 @@ def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
         m.points[:, :3], np.concatenate(blocks), name=name, check_manifold=check_manifold))
 
 
+def _npz_mesh(z: dict[str, np.ndarray], path: Path, check_manifold: bool = True) -> TetMesh:
+    """The mesh of the arrays of an .npz mesh file (trusted when its checksum matches)."""
+    from .metric import metric_from_spec
+
+    metric = None
+    if "metric" in z:
+        params = z["metric_params"].tolist() if "metric_params" in z else []
+        try:
+            metric = metric_from_spec(str(z["metric"]), params)
+        except (ValueError, TypeError) as exc:
+            raise MeshError(f"mesh file {path.name}: {exc}") from None
+    if check_manifold:
+        trusted = _trusted_npz_mesh(z, metric, path.stem)
+        if trusted is not None:
+            return trusted
+    return _validated(path, lambda: TetMesh.from_arrays(
+        z["points"], z["tets"], corner_coords=z.get("corner_coords"), metric=metric,
+        name=path.stem, check_manifold=check_manifold))
+
+
 def _validated(path: Path, make) -> TetMesh:
     """``make()``, its :class:`MeshError` prefixed with the file's name (the detail kept)."""
     try:
@@ -167,14 +174,65 @@ def _validated(path: Path, make) -> TetMesh:
         raise MeshError(f"mesh file {path.name}: {exc}", detail=exc.detail) from exc
 
 
-def save_mesh(mesh: TetMesh, path: str | Path) -> Path:
-    """Write ``.npz`` (lossless, keeps gluing and metric) or a meshio format (embedded only),
-    atomically (a killed write leaves the old file or none, never a truncated one)."""
+def _loop_arrays(loops, names, default_flip) -> dict[str, np.ndarray]:
+    """The named loops (closed polylines or ``(polyline, closed)`` pairs), their names and the
+    class a query without one means (loop names, "all" or "none") as .npz arrays."""
+    if not len(loops) and default_flip is None:
+        return {}
+    pairs = [(np.asarray(lp[0] if isinstance(lp, tuple) else lp, np.float64).reshape(-1, 3),
+              bool(lp[1]) if isinstance(lp, tuple) else True) for lp in loops]
+    flip = [default_flip] if isinstance(default_flip, str) else list(default_flip or ["all"])
+    return {"loop_points": np.concatenate([p for p, _ in pairs]) if pairs
+            else np.zeros((0, 3)),
+            "loop_counts": np.array([len(p) for p, _ in pairs], np.int64),
+            "loop_closed": np.array([c for _, c in pairs], bool),
+            "loop_names": np.array([str(x) for x in names][: len(pairs)], dtype=np.str_),
+            "default_flip": np.array(flip, dtype=np.str_)}
+
+
+def _named_loops(z: dict[str, np.ndarray]) -> tuple[list, list[str], tuple[str, ...] | str]:
+    """(loops, names, default flip) of an .npz mesh (:func:`_loop_arrays`); none stored: no
+    loops and "all"."""
+    if "loop_counts" not in z:
+        return [], [], "all"
+    try:
+        counts = np.asarray(z["loop_counts"], np.int64).ravel()
+        pts = np.asarray(z["loop_points"], np.float64).reshape(-1, 3)
+        if counts.sum() != len(pts) or (counts < 2).any():
+            raise ValueError(f"{len(pts)} loop points, counts {counts.tolist()}")
+        parts = np.split(pts, np.cumsum(counts)[:-1]) if len(counts) else []
+        loops = [p if c else (p, False) for p, c in zip(parts, z["loop_closed"].tolist(),
+                                                        strict=True)]
+        flip = tuple(str(x) for x in np.atleast_1d(z["default_flip"]).tolist())
+        names = [str(x) for x in np.atleast_1d(z["loop_names"]).tolist()]
+    except (KeyError, ValueError, TypeError) as exc:
+        raise MeshError(f"the named loops stored in this .npz are damaged ({exc})") from None
+    return loops, names, flip[0] if flip in (("all",), ("none",)) else flip
+
+
+def load_named_mesh(path: str | Path) -> tuple[TetMesh, list, list[str],
+                                                tuple[str, ...] | str]:
+    """:func:`load_mesh` and what :func:`save_mesh` stored beside the mesh: the named loops,
+    their names and the default class (loop names, "all" or "none"); other files: none."""
+    path = Path(path)
+    if path.suffix != ".npz" or not path.is_file():
+        return load_mesh(path), [], [], "all"
+    z = _read_npz(path)
+    return (_npz_mesh(z, path), *_named_loops(z))
+
+
+def save_mesh(mesh: TetMesh, path: str | Path, loops=(), loop_names=(),
+              default_flip: tuple[str, ...] | str | None = None) -> Path:
+    """Write ``.npz`` (lossless, keeps gluing and metric, and the domain's named ``loops``,
+    their ``loop_names`` and the ``default_flip`` class, so the saved mesh names classes as
+    its domain does) or a meshio format (embedded only, no names), atomically (a killed write
+    leaves the old file or none, never a truncated one)."""
     path = Path(path)
     if path.suffix == ".npz":
         data = {"points": mesh.points, "tets": mesh.tets,
                 "metric": np.array(mesh.metric.name),
-                "metric_params": np.asarray(mesh.metric.params, dtype=np.float64)}
+                "metric_params": np.asarray(mesh.metric.params, dtype=np.float64),
+                **_loop_arrays(loops, loop_names, default_flip)}
         if mesh.corner_coords is not None:
             data["corner_coords"] = mesh.corner_coords
         if mesh.validated:
