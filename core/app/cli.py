@@ -10,6 +10,7 @@ renamed or dropped. Bad input exits with code 2 and one line on stderr, never a 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -26,8 +27,7 @@ class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error as one line (exit 2)."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(2, f"flatbundle: error: {message} (see flatbundle {self.prog.split()[-1]} "
-                     "--help)\n")
+        self.exit(2, f"flatbundle: error: {message} (see {self.prog} --help)\n")
 
 
 def _ints(text: str | None, flag: str) -> list[int] | None:
@@ -45,9 +45,13 @@ def _names(text: str | None) -> list[str] | None:
     return None if text is None else [x.strip() for x in text.split(",") if x.strip()]
 
 
-def _numbers(text: str | None, kind: type, flag: str) -> list:
-    if text is None or text.strip() == "":
+def _numbers(text: str | None, kind: type, flag: str, empty: bool = False) -> list:
+    """Comma-separated numbers of ``kind`` (floats finite); ``empty``: "" means none (else a
+    usage error: an empty list is not a choice the user can mean, as for ``--holonomy``)."""
+    if text is None or (empty and text.strip() == ""):
         return []
+    if text.strip() == "":
+        raise UsageError(f"{flag} takes comma-separated numbers, got an empty value")
     try:
         vals = [kind(x) for x in text.split(",")]
     except ValueError as exc:
@@ -81,6 +85,17 @@ def _check_out(path: str | None, suffixes: tuple[str, ...] | None, flag: str = "
     problem = output_problem(path, folder=suffixes is None)
     if problem:
         raise UsageError(f"{flag} {path}: {problem}")
+
+
+def _finite(text: str) -> float:
+    """argparse type: a finite float (inf and nan are refused at the edge)."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be a finite number, not {text!r}")
+    return x
 
 
 def _open(args: argparse.Namespace, arg: str) -> Any:
@@ -236,8 +251,8 @@ def _character_surface(args: argparse.Namespace, pipe: Any) -> dict:
 def cmd_sweep(args: argparse.Namespace) -> dict:
     from .sweep import phase_sweep, plot_sweep
 
-    if args.plot and not args.plot.lower().endswith(".png"):
-        raise UsageError(f"--plot must end in .png, not {Path(args.plot).suffix or 'nothing'!r}")
+    _check_out(args.out, None)
+    _check_out(args.plot, (".png",), "--plot")
     rng = _numbers(args.phase_range, float, "--phase-range")
     if len(rng) != 2:
         raise UsageError(f"--phase-range takes two numbers a,b, got {args.phase_range!r}")
@@ -272,15 +287,13 @@ def cmd_presets(args: argparse.Namespace) -> dict:
 
 
 def cmd_mesh(args: argparse.Namespace) -> dict:
-    from ..mesh.files import save_mesh
-
     _check_out(args.out, (".npz", ".vtu", ".msh", ".mesh"))
     t0 = time.perf_counter()
     src = _open(args, args.name)
     seconds = time.perf_counter() - t0
     pipe = src.pipeline()
     out = topology_summary(pipe.mesh, pipe.topology, pipe.basis)
-    path = save_mesh(pipe.mesh, args.out)
+    path = src.save(args.out)
     out.update({"file": str(path), "mesh_seconds": round(seconds, 3), "mesher": "none"})
     out.update(_mesher_keys(src))
     return out
@@ -330,13 +343,13 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--domain", default=None, choices=("solid", "box", "ball"),
                         help="surface files: the solid it bounds (default), or its complement "
                              "in a box or a ball; curve files: box (default) or ball")
-        sp.add_argument("--margin", type=float, default=None,
+        sp.add_argument("--margin", type=_finite, default=None,
                         help="surface files, --domain box|ball: the gap around the surface, "
                              "as a fraction of its size (default 0.25); curve files too")
         sp.add_argument("--mesher", default=None, choices=("auto", "gmsh", "tetwild"),
                         help="surface files: auto (gmsh for clean surfaces, fTetWild as the "
                              "fallback), gmsh or tetwild")
-        sp.add_argument("--tube-radius", type=float, default=None,
+        sp.add_argument("--tube-radius", type=_finite, default=None,
                         help="curve files: the tube radius (default 3 %% of the curve's "
                              "bounding-box diagonal)")
         sp.add_argument("--json", action="store_true", help="print one JSON object")
@@ -398,7 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--cut", action="store_true",
                     help="write the harmonic cut {u = phi mod 1} of the class (paper §10.3) "
                          "instead of an eigenfunction's zero set")
-    sp.add_argument("--phi", type=float, default=0.0, help="level of the cut, mod 1")
+    sp.add_argument("--phi", type=_finite, default=0.0, help="level of the cut, mod 1")
     sp.add_argument("--generator", type=int, default=0,
                     help="--cut without a class: the class of this generator (0-based, info's "
                          "order)")

@@ -91,6 +91,19 @@ class Pipeline:
         self.timings[name] = self.timings.get(name, 0.0) + time.perf_counter() - t0
         return out
 
+    @staticmethod
+    def _check_eigen(prob: Any, eigen: int, order: int) -> int:
+        """The number of eigenpairs ``prob`` gives (:func:`..stages.spectrum.max_eigenpairs`),
+        after checking that eigenfunction index ``eigen`` is below it (one-line error)."""
+        from ..stages.spectrum import max_eigenpairs
+
+        kmax = max_eigenpairs(int(prob.dofs))
+        if not 0 <= int(eigen) < kmax:
+            raise ValueError(f"eigen index {eigen} is out of range: this mesh gives {kmax} "
+                             f"eigenpairs at order {order} ({prob.dofs} degrees of freedom), "
+                             f"so the index is 0 to {kmax - 1}")
+        return kmax
+
     def _zero_set(self, key: tuple, vec: np.ndarray, make: Callable[[], Any]) -> Any:
         """``make()`` (a zero set of eigenvector ``vec``) once per ``key`` = (class or
         character key, order, eigen index): reused while the spectrum still gives this very
@@ -306,10 +319,11 @@ class Pipeline:
         from ..stages.nodal import nodal_curves
         from ..stages.zeroset import zero_surface
 
-        spec = self.character_spectrum(free, torsion, order, max(int(k), int(eigen) + 2))
-        if not 0 <= eigen < len(spec.eigenvalues):
-            raise ValueError(f"eigen index {eigen} is out of range: {len(spec.eigenvalues)} "
-                             "eigenpairs were computed (raise --k)")
+        ckey = (*self._character_key(free, torsion), int(order))
+        kmax = self._check_eigen(self._problem(ckey, self.character_bundle(free, torsion),
+                                               int(order)), eigen, order)
+        spec = self.character_spectrum(free, torsion, order,
+                                       max(int(k), min(int(eigen) + 2, kmax)))
         b = self.character_bundle(free, torsion)
         lam = spec.eigenvalues
         if b.trivial and lam[eigen] < 1e-8 * max(1.0, abs(float(lam[-1]))):
@@ -339,10 +353,9 @@ class Pipeline:
 
         h = tuple(int(x) for x in h)
         mode = check_crossings(self.crossings if crossings is None else crossings)
+        self._check_eigen(self._problem((h, int(order)), self.bundle(h), int(order)), eigen,
+                          order)
         spec = self.spectrum(h, order, max(int(k), int(eigen) + 1))
-        if not 0 <= eigen < len(spec.eigenvalues):
-            raise ValueError(f"eigen index {eigen} is out of range: {len(spec.eigenvalues)} "
-                             "eigenpairs were computed (raise --k)")
         b = self.bundle(h)
         if b.trivial and spec.eigenvalues[eigen] < 1e-8 * max(
                 1.0, abs(float(spec.eigenvalues[-1]))):
@@ -427,6 +440,8 @@ class Pipeline:
             ) -> PipelineResult:
         """Topology, bundle, spectrum and (optionally) zero surface of one class."""
         h = self.resolve(holonomy, flip)
+        self._check_eigen(self._problem((h, int(order)), self.bundle(h), int(order)), eigen,
+                          order)
         k = max(int(k), int(eigen) + 1)
         spec = self.spectrum(h, order, k)
         surf = self.surface(h, order, k, eigen) if with_surface else None
