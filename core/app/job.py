@@ -112,6 +112,92 @@ def _domain_extras(domain, show_surfaces: bool) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and bool(np.isfinite(x))
+
+
+def _list_of(test: Callable[[object], bool]) -> Callable[[object], bool]:
+    return lambda x: isinstance(x, list) and all(test(v) for v in x)
+
+
+def _optional(test: Callable[[object], bool]) -> Callable[[object], bool]:
+    return lambda x: x is None or test(x)
+
+
+def _resolution_ok(x) -> bool:
+    if isinstance(x, dict):
+        return all(isinstance(k, str) and (_is_number(v) or isinstance(v, bool))
+                   for k, v in x.items())
+    return x is None or isinstance(x, str) or (_is_number(x) and x > 0)
+
+
+#: the spec's optional fields: (test, what it must be); ``source`` is checked apart
+SPEC_FIELDS: dict[str, tuple[Callable[[object], bool], str]] = {
+    "action": (lambda x: x in ("analyze", "compute"), '"analyze" or "compute"'),
+    "domain": (lambda x: x in ("solid", "box", "ball"), '"solid", "box" or "ball"'),
+    "resolution": (_resolution_ok, "a level name, a positive number, an object of mesh "
+                   "parameters or null"),
+    "mesher": (_optional(lambda x: x in ("auto", "gmsh", "tetwild")),
+               '"auto", "gmsh", "tetwild" or null'),
+    "order": (lambda x: _is_int(x) and x in (1, 2), "1 or 2"),
+    "k": (lambda x: _is_int(x) and x >= 1, "a positive integer"),
+    "eigen": (lambda x: _is_int(x) and x >= 0, "a non-negative integer"),
+    "holonomy": (_optional(_list_of(lambda v: _is_int(v) and v in (0, 1))),
+                 "a list of 0/1 integers or null"),
+    "crossings": (lambda x: x in CROSSINGS, " or ".join(f'"{c}"' for c in CROSSINGS)),
+    "cut": (lambda x: isinstance(x, bool), "true or false"),
+    "cocycle": (lambda x: isinstance(x, bool), "true or false"),
+    "cut_phi": (_is_number, "a finite number"),
+    "phases": (_optional(_list_of(_is_number)), "a list of finite numbers or null"),
+    "roots": (_optional(_list_of(_is_int)), "a list of integers or null"),
+}
+#: the source's fields by kind: (required, optional); each a field -> (test, what)
+_TEXT = (lambda x: isinstance(x, str) and x != "", "a non-empty string")
+_NAME = (_optional(lambda x: isinstance(x, str)), "a string or null")
+SOURCE_FIELDS: dict[str, tuple[dict, dict]] = {
+    "preset": ({"name": _TEXT}, {}),
+    "surface": ({"path": _TEXT}, {"name": _NAME}),
+    "mesh": ({"path": _TEXT}, {"name": _NAME}),
+    "curves": ({"path": _TEXT, "tube_radius": (lambda x: _is_number(x) and x > 0,
+                                               "a finite positive number")},
+               {"name": _NAME, "names": (_optional(_list_of(lambda v: isinstance(v, str))),
+                                         "a list of strings or null")}),
+}
+
+
+def _short(x) -> str:
+    text = json.dumps(x, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def check_spec(spec) -> dict:
+    """``spec`` after checking every field's type and range at the door (the rule: each key
+    of :data:`SPEC_FIELDS` absent or as stated there, ``source`` an object of a kind of
+    :data:`SOURCE_FIELDS` with its fields); :class:`JobError` naming the first bad field."""
+    if not isinstance(spec, dict):
+        raise JobError(f"The job spec must be a JSON object, not {type(spec).__name__} "
+                       f"{_short(spec)}.")
+    for key, (test, what) in SPEC_FIELDS.items():
+        if key in spec and not test(spec[key]):
+            raise JobError(f"The job spec's {key!r} must be {what}, not {_short(spec[key])}.")
+    source = spec.get("source")
+    kinds = ", ".join(SOURCE_FIELDS)
+    if not isinstance(source, dict) or source.get("kind") not in SOURCE_FIELDS:
+        got = _short(source.get("kind") if isinstance(source, dict) else source)
+        raise JobError(f"The job spec's 'source' must be an object with a 'kind' ({kinds}), "
+                       f"not {got}.")
+    required, optional = SOURCE_FIELDS[source["kind"]]
+    for key, (test, what) in {**required, **optional}.items():
+        if (key in required or key in source) and not test(source.get(key)):
+            raise JobError(f"The job spec's 'source.{key}' must be {what}, not "
+                           f"{_short(source.get(key))}.")
+    return spec
+
+
 def open_pipeline(spec: dict, progress: Progress, cancel: CancelCheck
                   ) -> tuple[Source, Pipeline]:
     """The spec's source (meshed or loaded) and a fresh Pipeline on it."""
@@ -149,9 +235,7 @@ def run_job(spec: dict, progress: Progress | None = None,
             raise Cancelled("cancelled")
 
     t0 = time.perf_counter()
-    action = spec.get("action", "compute")
-    if action not in ("analyze", "compute"):
-        raise JobError(f"Unknown action {action!r}: use analyze or compute.")
+    action = check_spec(spec).get("action", "compute")
     try:
         if sources is None:
             (src, pipe), reused = open_pipeline(spec, prog, cancel), False
@@ -180,10 +264,7 @@ def run_job(spec: dict, progress: Progress | None = None,
                 raise JobError(
                     "This domain has H^1(M; Z2) = 0, so it carries no nontrivial real line "
                     "bundle and the trivial ground state (a constant) has no zero surface.")
-            mode = spec.get("crossings", "resolve")
-            if mode not in CROSSINGS:
-                raise JobError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}.")
-            pipe.crossings = mode
+            pipe.crossings = spec.get("crossings", "resolve")
             result = pipe.run(spec.get("holonomy"), order=int(spec.get("order", 1)),
                               k=int(spec.get("k", 10)), eigen=int(spec.get("eigen", 0)))
             summary["holonomy"] = list(result.holonomy)
@@ -323,8 +404,13 @@ def main(argv: list[str] | None = None) -> int:
     if len(argv) != 2 or argv[0] == "--serve":
         _emit({"error": USAGE})
         return 2
+    from ..atomic import output_problem
+
     out = Path(argv[1])
-    out.mkdir(parents=True, exist_ok=True)
+    problem = output_problem(out, folder=True)
+    if problem:
+        _emit({"error": _sentence(f"The job's output folder cannot be written: {problem}")})
+        return 2
     return run_and_write(lambda: json.loads(Path(argv[0]).read_text()), out, _emit)
 
 
