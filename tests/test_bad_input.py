@@ -213,3 +213,15 @@ def test_job_output_folder_that_cannot_be_made(capsys, tmp_path):
     out, err = capsys.readouterr()
     assert code == 2 and err == ""
     assert "output folder cannot be written" in json.loads(out.strip())["error"]
+
+
+def test_job_curve_with_a_nan_point(capsys, tmp_path):
+    pts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [np.nan, 0, 1]], float)
+    np.savez(tmp_path / "c.npz", points=pts, counts=np.array([4]))
+    spec = {"source": {"kind": "curves", "path": str(tmp_path / "c.npz"), "name": "K",
+                       "tube_radius": 0.1}, "domain": "box", "resolution": "coarse"}
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    code = job.main([str(tmp_path / "spec.json"), str(tmp_path / "out")])
+    out, err = capsys.readouterr()
+    assert code == 2 and err == ""
+    assert "not a finite number" in json.loads(out.strip().splitlines()[-1])["error"]

@@ -251,7 +251,10 @@ def _curves_from_spec(spec: dict, source: dict, resolution) -> Source:
     with np.load(source["path"]) as data:
         points = np.asarray(data["points"], dtype=np.float64)
         counts = np.asarray(data["counts"], dtype=np.int64)
-    curves = np.split(points, np.cumsum(counts)[:-1])
+    from ..mesh.surface_files import checked_curve
+
+    curves = [checked_curve(c, k + 1, f"the curve {source.get('name') or 'curve'!r}")
+              for k, c in enumerate(np.split(points, np.cumsum(counts)[:-1]))]
     which = spec.get("domain", "box")
     if which not in ("box", "ball"):
         raise UsageError(f"A curve is a knot: its domain is the complement of its tube in a box "

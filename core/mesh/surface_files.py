@@ -224,22 +224,27 @@ def read_polylines(path: str | Path) -> list[np.ndarray]:
             blocks[-1].append([float(x) for x in parts])
     except ValueError as exc:
         raise MeshError(f"{path}: not a readable polyline file ({exc})") from exc
-    curves = []
-    for b in blocks:
-        c = np.array(b, dtype=np.float64).reshape(-1, 3)
-        if len(c) > 1 and np.allclose(c[0], c[-1]):
-            c = c[:-1]
-        if len(c):
-            k = len(curves) + 1
-            if not np.isfinite(c).all():
-                bad = c[~np.isfinite(c).all(axis=1)][0].tolist()
-                raise MeshError(f"{path}: component {k} has a point with a coordinate that "
-                                f"is not a finite number ({bad}); every coordinate must be one")
-            distinct = len(np.unique(c, axis=0))
-            if distinct < 3:
-                raise MeshError(f"{path}: component {k} has {len(b)} points, {distinct} of "
-                                "them distinct; a closed curve needs at least 3 distinct points")
-            curves.append(c)
+    curves = [checked_curve(b, k + 1, str(path))
+              for k, b in enumerate(b for b in blocks if b)]
     if not curves:
         raise MeshError(f"{path}: the file has no points")
     return curves
+
+
+def checked_curve(points, k: int, where: str) -> np.ndarray:
+    """Component ``k`` (1-based) of a closed curve as an (n,3) array, its last point dropped
+    when it repeats the first; the rule: every coordinate finite, at least 3 distinct points.
+    :class:`MeshError` naming ``where``, the component and what is wrong."""
+    c = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    given = len(c)
+    ok = np.isfinite(c).all(axis=1)
+    if not ok.all():
+        raise MeshError(f"{where}: component {k} has a point with a coordinate that is not a "
+                        f"finite number ({c[~ok][0].tolist()}); every coordinate must be one")
+    if len(c) > 1 and np.allclose(c[0], c[-1]):
+        c = c[:-1]
+    distinct = len(np.unique(c, axis=0))
+    if distinct < 3:
+        raise MeshError(f"{where}: component {k} has {given} points, {distinct} of them "
+                        "distinct; a closed curve needs at least 3 distinct points")
+    return c
