@@ -225,3 +225,8 @@ def test_job_curve_with_a_nan_point(capsys, tmp_path):
     out, err = capsys.readouterr()
     assert code == 2 and err == ""
     assert "not a finite number" in json.loads(out.strip().splitlines()[-1])["error"]
+
+
+def test_mesher_on_a_preset_is_refused(capsys):
+    line = fails(capsys, "info", "torus3", "--mesher", "gmsh")
+    assert "--mesher apply to surface and curve files" in line and "'torus3'" in line

@@ -97,7 +97,8 @@ def test_checks_are_one_line_errors(capsys):
     assert "do not nest" in cli_error(capsys, "mesh", str(S / "hopf-tori.ply"), "--out",
                                       "/tmp/never-written.npz")
     assert "surface file not found" in cli_error(capsys, "info", "nowhere.stl")
-    assert "apply to surface files" in cli_error(capsys, "info", "trefoil", "--domain", "box")
+    assert "apply to surface and curve files" in cli_error(capsys, "info", "trefoil", "--domain",
+                                                           "box")
     assert "invalid choice" in cli_error(capsys, "info", str(S / "torus.stl"), "--domain", "x")
 
 

@@ -108,9 +108,9 @@ def open_source(arg: str, resolution: str | None = None, domain: str | None = No
         if not path.exists():
             raise MeshError(f"surface file not found: {arg}")
         return open_surface(path, resolution, domain or "solid", margin, mesher)
-    if domain is not None or margin is not None:
-        raise UsageError("--domain and --margin apply to surface files "
-                         f"({', '.join(SURFACE_SUFFIXES)}), not to {arg!r}")
+    if domain is not None or margin is not None or mesher is not None:
+        raise UsageError("--domain, --margin and --mesher apply to surface and curve files "
+                         f"({', '.join(SURFACE_SUFFIXES + CURVE_SUFFIXES)}), not to {arg!r}")
     if not path.suffix and arg in _preset_names():  # a name without a suffix: a name first
         from .presets import build_preset_domain, load_preset
 
