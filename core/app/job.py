@@ -27,6 +27,9 @@ The spec (all keys but ``source`` optional)::
      "cocycle": false,  # compute: also the class's cocycle (its triangles, paper Fig. 5)
      "phases": [0.3, ...] | null, "roots": [1, ...] | null}  # compute a character instead
 
+Every field's type and range is checked before any work (:func:`check_spec`): a bad one is
+``{"error"}`` naming it, exit code 2.
+
 With ``phases`` (turns, one per free generator of H_1, as ``phase_generators`` of an analyze
 names them) or ``roots``, compute solves the complex bundle of that character (paper §8): its
 eigenfunction's nodal curves come back as ``curve_*`` arrays (``"section": "complex"``), or the
