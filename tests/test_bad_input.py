@@ -93,6 +93,8 @@ def test_resolution_on_a_mesh_file_and_empty_phases_are_refused(capsys, tmp_path
     run_json(capsys, "mesh", "torus3", "--resolution", "coarse", "--out", tmp_path / "t3.npz")
     line = fails(capsys, "info", tmp_path / "t3.npz", "--resolution", "bogus")
     assert "is a mesh already" in line and "'bogus'" in line
+    line = fails(capsys, "info", tmp_path / "t3.npz", "--resolution", "adaptive")
+    assert "meshed already" in line and "use coarse" not in line
     assert "empty" in fails(capsys, "spectrum", "torus3", "--resolution", "coarse",
                             "--phases", "")
     assert "empty" in fails(capsys, "sweep", "torus3", "--resolution", "coarse", "--roots", "")

@@ -199,10 +199,11 @@ def _remesher(arg: str, mesher: str | None, tube_radius: float | None, domain: s
         if preset.domain.get("type") == "link-complement":
             return (lambda level, sf: Source(build_preset_domain(
                 preset, resolution=level, size_field=sf), preset)), preset
+    other = ("use coarse, preview, default or fine" if not path.suffix
+             else "a mesh file is meshed already: give no --resolution")
     raise UsageError(f"--resolution adaptive remeshes link presets, curve files "
                      f"({' '.join(CURVE_SUFFIXES)}) and surface files "
-                     f"({' '.join(SURFACE_SUFFIXES)}), not {arg!r}: use coarse, preview, "
-                     "default or fine")
+                     f"({' '.join(SURFACE_SUFFIXES)}), not {arg!r}: {other}")
 
 
 #: the first round's notes on the input surface, copied into the later rounds' info
