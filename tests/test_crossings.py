@@ -236,5 +236,5 @@ def test_cli_and_job_spec_choose_the_mode(capsys):
             "holonomy": [1, 1, 0], "k": 4}
     summary, _ = run_job({**spec, "crossings": "raw"})
     assert summary["surface"]["euler_characteristic"] == out["raw"]["euler_characteristic"]
-    with pytest.raises(JobError, match="crossings must be one of resolve, raw"):
+    with pytest.raises(JobError, match="'crossings' must be \"resolve\" or \"raw\""):
         run_job({**spec, "crossings": "sideways"})
