@@ -28,10 +28,12 @@ class Metric:
     params: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        """The rule: a known name; euclidean takes no parameter, the others at most one, a
-        radius R that is finite and positive (a NaN would reach every matrix as a warning)."""
+        """The rule for the named metrics (:data:`METRIC_NAMES`; a subclass with its own
+        ``tensor`` may use other names): euclidean takes no parameter, the others at most one,
+        a radius R that is finite and positive (a NaN would reach every matrix as a
+        warning)."""
         if self.name not in METRIC_NAMES:
-            raise ValueError(f"unknown metric {self.name!r}; use {', '.join(METRIC_NAMES)}")
+            return
         most = 0 if self.name == "euclidean" else 1
         if len(self.params) > most:
             raise ValueError(f"the {self.name} metric takes {most} parameter(s), got "
@@ -98,4 +100,6 @@ def spherical_gnomonic(radius: float = 1.0) -> Metric:
 
 def metric_from_spec(name: str, params: list[float] | tuple[float, ...] = ()) -> Metric:
     """Rebuild a metric from its serialized ``name`` and ``params`` (as stored in .npz)."""
+    if name not in METRIC_NAMES:
+        raise ValueError(f"unknown metric {name!r}; use {', '.join(METRIC_NAMES)}")
     return Metric(name, tuple(float(p) for p in params))
