@@ -63,7 +63,9 @@ class Metric:
         if self.name == "hyperbolic-klein":
             den = (1 - np.einsum("...i,...i->...", x, x)) * (1 - np.einsum("...i,...i->...", y, y))
             return np.arcsinh(np.sqrt(np.clip(w - c, 0, None) / np.clip(den, 1e-300, None)))
-        return np.arctan2(np.sqrt(w + c), 1 + np.einsum("...i,...i->...", x, y))
+        if self.name == "spherical-gnomonic":
+            return np.arctan2(np.sqrt(w + c), 1 + np.einsum("...i,...i->...", x, y))
+        raise ValueError(f"no geodesic distance for the metric {self.name!r}")
 
     def tensor(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=np.float64)

@@ -184,7 +184,12 @@ class TetMesh:
 
     def _check_congruent(self) -> None:
         """The rule for a glued mesh: two tets that share a triangle give it congruent
-        corner coordinates (the face pairing is an isometry), within ``CONGRUENCE_RTOL``."""
+        corner coordinates (the face pairing is an isometry), within ``CONGRUENCE_RTOL``
+        (checked for the named metrics, whose geodesic distance is known)."""
+        from .metric import METRIC_NAMES
+
+        if self.metric.name not in METRIC_NAMES:
+            return
         tets, mismatch = self.glued_face_mismatch()
         bad = np.flatnonzero(mismatch > CONGRUENCE_RTOL)
         if bad.size:
