@@ -57,14 +57,24 @@ def _merge(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return V, inv.reshape(-1, 3).astype(np.int64)
 
 
+#: the bytes an ASCII STL is made of (printable ASCII and whitespace)
+_TEXT_BYTES = bytes(range(32, 127)) + b"\t\n\r\x0b\x0c"
+
+
 def _read_stl(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Binary when the size is 84 + 50 n (n: the count at byte 80); ASCII when every byte is
+    text and it starts with "solid"; a binary file of another size (whatever its 80-byte
+    header says, often "solid ...") is truncated or damaged."""
     data = path.read_bytes()
-    if len(data) >= 84:
-        n = int(np.frombuffer(data, "<u4", 1, 80)[0])
-        if len(data) == 84 + 50 * n:
-            rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
-            return _merge(np.frombuffer(data, rec, n, 84)["v"].astype(np.float64))
-    text = data.decode("ascii", errors="replace")
+    n = int(np.frombuffer(data, "<u4", 1, 80)[0]) if len(data) >= 84 else None
+    if n is not None and len(data) == 84 + 50 * n:
+        rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+        return _merge(np.frombuffer(data, rec, n, 84)["v"].astype(np.float64))
+    if data.translate(None, _TEXT_BYTES):  # not text: a binary STL of the wrong size
+        size = f"{84 + 50 * n} bytes for its {n} triangles" if n is not None else "84 bytes"
+        raise ValueError(f"a binary STL that is truncated or damaged: it has {len(data)} bytes, "
+                         f"its header calls for {size}")
+    text = data.decode("ascii")
     if not text.lstrip().startswith("solid"):
         raise ValueError("neither binary STL (size does not match its triangle count) nor "
                          "ASCII STL")
@@ -214,16 +224,27 @@ def read_polylines(path: str | Path) -> list[np.ndarray]:
             blocks[-1].append([float(x) for x in parts])
     except ValueError as exc:
         raise MeshError(f"{path}: not a readable polyline file ({exc})") from exc
-    curves = []
-    for b in blocks:
-        c = np.array(b, dtype=np.float64).reshape(-1, 3)
-        if len(c) > 1 and np.allclose(c[0], c[-1]):
-            c = c[:-1]
-        if len(c):
-            if len(c) < 3 or not np.isfinite(c).all():
-                raise MeshError(f"{path}: component {len(curves) + 1} has {len(c)} points; a "
-                                "closed curve needs at least 3 finite points")
-            curves.append(c)
+    curves = [checked_curve(b, k + 1, str(path))
+              for k, b in enumerate(b for b in blocks if b)]
     if not curves:
         raise MeshError(f"{path}: the file has no points")
     return curves
+
+
+def checked_curve(points, k: int, where: str) -> np.ndarray:
+    """Component ``k`` (1-based) of a closed curve as an (n,3) array, its last point dropped
+    when it repeats the first; the rule: every coordinate finite, at least 3 distinct points.
+    :class:`MeshError` naming ``where``, the component and what is wrong."""
+    c = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    given = len(c)
+    ok = np.isfinite(c).all(axis=1)
+    if not ok.all():
+        raise MeshError(f"{where}: component {k} has a point with a coordinate that is not a "
+                        f"finite number ({c[~ok][0].tolist()}); every coordinate must be one")
+    if len(c) > 1 and np.allclose(c[0], c[-1]):
+        c = c[:-1]
+    distinct = len(np.unique(c, axis=0))
+    if distinct < 3:
+        raise MeshError(f"{where}: component {k} has {given} points, {distinct} of them "
+                        "distinct; a closed curve needs at least 3 distinct points")
+    return c
