@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["MeshError", "count_of", "name_some", "near", "tet_defect"]
+__all__ = ["MeshError", "MesherTimeout", "count_of", "name_some", "near", "tet_defect"]
 
 
 class MeshError(ValueError):
@@ -20,6 +20,15 @@ class MeshError(ValueError):
     def __init__(self, message: str = "", detail: str = "") -> None:
         super().__init__(message)
         self.detail = detail
+
+
+class MesherTimeout(MeshError):
+    """An external mesher (gmsh, fTetWild) was stopped at its time limit (``seconds``); the
+    callers try the next mesher instead of remeshing with other parameters."""
+
+    def __init__(self, message: str = "", detail: str = "", seconds: float = 0.0) -> None:
+        super().__init__(message, detail)
+        self.seconds = seconds
 
 
 def name_some(ids: np.ndarray, what: str, limit: int = 8) -> str:

@@ -41,3 +41,21 @@ def _longest_edges(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     for u, v in ((b, a), (c, a), (c, b)):
         l2 = np.maximum(l2, sq(u - v))
     return np.sqrt(l2)
+
+
+def exact_offset(points: np.ndarray) -> np.ndarray:
+    """A translation that brings ``points`` near the origin and is exact in floating point:
+    the bounding box's centre rounded to a multiple of a power of two at least the box's size,
+    or zero when the box is not farther from the origin than its size. ``points - offset``
+    and ``(points - offset) + offset`` then lose no bits, and geometry far from the origin
+    (a model at 1e9) is computed where the coordinates keep their precision."""
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(P) == 0 or not np.isfinite(P).all():
+        return np.zeros(3)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    extent = float((hi - lo).max())
+    centre = 0.5 * (lo + hi)
+    if float(np.abs(centre).max()) <= max(extent, 1e-300):
+        return np.zeros(3)
+    step = 2.0 ** np.ceil(np.log2(max(extent, 1e-300)))
+    return np.round(centre / step) * step

@@ -37,7 +37,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..mesh.tetmesh import MeshError
+from ..mesh.errors import MeshError
+from ..mesh.volumes import exact_offset
+from . import isolated
 
 GMSH_VERSION = "4.15.2"
 #: gmsh 3D algorithm ids
@@ -198,21 +200,58 @@ def mesh_region(outer: tuple[np.ndarray, np.ndarray],
     inside (``Mesh.MeshSizeMax``); the surface triangles are kept as given. ``algorithm``:
     ``hxt`` or ``delaunay``; ``optimize``: None, ``gmsh`` (Mesh.Optimize) or ``netgen``
     (additionally Mesh.OptimizeNetgen). Returns ``(points (n,3), tets (m,4) int64)``; ``stats``
-    receives ``seconds``. ``background`` = (points, tets, sizes): a size field given by its
+    receives ``seconds``. gmsh runs in a child process that is stopped after
+    :func:`.isolated.time_limit` seconds (:class:`..mesh.errors.MesherTimeout`); the shells are
+    meshed translated by :func:`..mesh.volumes.exact_offset` (exact; a model far from the
+    origin keeps its precision). ``background`` = (points, tets, sizes): a size field given by its
     values at the nodes of a tet mesh covering the region (P1 interpolation), handed to gmsh
     as a background mesh (a list-data ``SS`` view and a ``PostView`` field); the size used is
     the smaller of it, ``size`` and the boundary's own edge lengths.
     """
-    shells = [outer, *holes]
+    if algorithm not in ALGORITHMS:
+        raise MeshError(f"unknown gmsh algorithm {algorithm!r}; use one of {list(ALGORITHMS)}")
+    load_gmsh()  # GmshUnavailable here, with the reason
+    shells = [(np.asarray(V, np.float64), np.asarray(F, np.int64)) for V, F in [outer, *holes]]
+    shift = exact_offset(np.concatenate([V for V, _ in shells]))
+    arrays = {f"V{k}": V - shift for k, (V, _) in enumerate(shells)}
+    arrays.update({f"F{k}": F for k, (_, F) in enumerate(shells)})
+    h = float(size)
+    if background is not None:
+        pts, tets, hs = background
+        arrays.update(bg_points=np.asarray(pts, np.float64) - shift,
+                      bg_tets=np.asarray(tets, np.int64), bg_sizes=np.asarray(hs, np.float64))
+        h = min(h, float(np.median(hs)))
+    vol = abs(_volume(*shells[0])) - sum(abs(_volume(*q)) for q in shells[1:])
+    triangles = sum(len(F) for _, F in shells)
+    limit = isolated.time_limit(triangles, isolated.expected_tets(vol, h))
     t0 = time.perf_counter()
+    out = isolated.call("gmsh_bridge", "_mesh_region_arrays", arrays,
+                        {"shells": len(shells), "size": float(size), "algorithm": algorithm,
+                         "optimize": optimize, "threads": int(threads)}, limit,
+                        f"gmsh ({algorithm}) on {triangles} boundary triangles")
+    if stats is not None:
+        stats["seconds"] = time.perf_counter() - t0
+    return out["points"] + shift, out["tets"]
+
+
+def _volume(V: np.ndarray, F: np.ndarray) -> float:
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def _mesh_region_arrays(shells: int, size: float, algorithm: str, optimize: str | None,
+                        threads: int, **arrays: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`mesh_region`'s gmsh session, in the child process (:mod:`.isolated`)."""
+    background = None
+    if "bg_points" in arrays:
+        background = (arrays["bg_points"], arrays["bg_tets"], arrays["bg_sizes"])
     with _session(threads) as gmsh:
         _set_mesh_options(gmsh, size, algorithm, optimize)
         gmsh.model.add("region")
         off = 1
         loops = []
-        for k, (V, F) in enumerate(shells, start=1):
-            V = np.asarray(V, dtype=np.float64)
-            F = np.asarray(F, dtype=np.int64)
+        for k in range(1, shells + 1):
+            V, F = arrays[f"V{k - 1}"], arrays[f"F{k - 1}"]
             gmsh.model.addDiscreteEntity(2, k)
             gmsh.model.mesh.addNodes(2, k, np.arange(off, off + len(V)), V.ravel())
             gmsh.model.mesh.addElementsByType(k, 2, [], (F + off).ravel())
@@ -227,9 +266,7 @@ def mesh_region(outer: tuple[np.ndarray, np.ndarray],
         except Exception as exc:  # gmsh raises a bare Exception with its last error
             raise MeshError(f"gmsh ({algorithm}) failed to mesh the region: {exc}") from exc
         pts, tets = _volume_arrays(gmsh)
-    if stats is not None:
-        stats["seconds"] = time.perf_counter() - t0
-    return pts, tets
+    return {"points": pts, "tets": tets}
 
 
 def _background_field(gmsh, points: np.ndarray, tets: np.ndarray, sizes: np.ndarray) -> None:
@@ -326,9 +363,23 @@ def remesh_surface(V: np.ndarray, F: np.ndarray, size: float,
     parametrizable patches of at most ``REPARAM_MIN_TRIANGLES`` (or 1/``REPARAM_PATCHES`` of
     the input) triangles (``classifySurfaces``), each reparametrized (a harmonic map to a
     disk) and meshed anew (gmsh's default 2D algorithm). Returns the new (V, F), oriented
-    like gmsh orients it (check it before use)."""
+    like gmsh orients it (check it before use). Runs in a child process stopped after
+    :func:`.isolated.time_limit` seconds for the input's triangles (``classifySurfaces`` never
+    returns on some surfaces: :class:`..mesh.errors.MesherTimeout`)."""
+    load_gmsh()
     V = np.asarray(V, np.float64)
     F = np.asarray(F, np.int64)
+    shift = exact_offset(V)
+    out = isolated.call("gmsh_bridge", "_remesh_arrays", {"V": V - shift, "F": F},
+                        {"size": float(size), "feature_angle": float(feature_angle)},
+                        isolated.time_limit(len(F)),
+                        f"gmsh's surface remeshing of {len(F)} triangles")
+    return out["V"] + shift, out["F"]
+
+
+def _remesh_arrays(V: np.ndarray, F: np.ndarray, size: float,
+                   feature_angle: float) -> dict[str, np.ndarray]:
+    """:func:`remesh_surface`'s gmsh session, in the child process (:mod:`.isolated`)."""
     with _session(1) as gmsh:
         gmsh.option.setNumber("Mesh.ReparamMaxTriangles",
                               max(REPARAM_MIN_TRIANGLES, len(F) // REPARAM_PATCHES))
@@ -354,7 +405,7 @@ def remesh_surface(V: np.ndarray, F: np.ndarray, size: float,
     used = np.unique(F2)
     re = -np.ones(len(tags), np.int64)
     re[used] = np.arange(len(used))
-    return xyz.reshape(-1, 3)[used], re[F2]
+    return {"V": xyz.reshape(-1, 3)[used], "F": re[F2]}
 
 
 # ---------------------------------------------------------------------- periodic (issue 5)
@@ -376,7 +427,27 @@ def periodic_cube_minus_torus(size: float, major: float = 0.25, minor: float = 0
     if not (minor < major and (c - major - minor > 0).all() and (c + major + minor < side).all()
             and minor < c[2] < side - minor):
         raise MeshError("the torus must lie strictly inside the cube (and minor < major)")
+    load_gmsh()
+    if algorithm not in ALGORITHMS:
+        raise MeshError(f"unknown gmsh algorithm {algorithm!r}; use one of {list(ALGORITHMS)}")
+    vol = side**3 - 2 * np.pi**2 * major * minor**2
     t0 = time.perf_counter()
+    out = isolated.call("gmsh_bridge", "_periodic_arrays", {},
+                        {"size": float(size), "major": float(major), "minor": float(minor),
+                         "center": c.tolist(), "side": float(side), "algorithm": algorithm,
+                         "optimize": optimize, "threads": int(threads)},
+                        isolated.time_limit(0, isolated.expected_tets(vol, size)),
+                        "gmsh (periodic cube minus a torus)")
+    if stats is not None:
+        stats["seconds"] = time.perf_counter() - t0
+    return out["points"], out["tets"]
+
+
+def _periodic_arrays(size: float, major: float, minor: float, center: list, side: float,
+                     algorithm: str, optimize: str | None,
+                     threads: int) -> dict[str, np.ndarray]:
+    """:func:`periodic_cube_minus_torus`'s gmsh session, in the child (:mod:`.isolated`)."""
+    c = np.asarray(center, float)
     with _session(threads) as gmsh:
         _set_mesh_options(gmsh, size, algorithm, optimize)
         gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 16)
@@ -404,6 +475,4 @@ def periodic_cube_minus_torus(size: float, major: float = 0.25, minor: float = 0
         except Exception as exc:
             raise MeshError(f"gmsh failed to mesh the periodic cube: {exc}") from exc
         pts, tets = _volume_arrays(gmsh)
-    if stats is not None:
-        stats["seconds"] = time.perf_counter() - t0
-    return pts, tets
+    return {"points": pts, "tets": tets}

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..mesh.tetmesh import MeshError
+from ..mesh.volumes import exact_offset
 from .curves import (  # noqa: F401  (re-exported: presets name families through knots)
     CURVES,
     Curve,
@@ -126,7 +127,11 @@ def tube_surface(curves: Curve | Sequence[Curve], radius: float,
 
 
 def enclosed_volume(V: np.ndarray, F: np.ndarray) -> float:
-    """Signed enclosed volume Σ det[a, b, c]/6 of a closed triangle surface (> 0 if outward)."""
+    """Signed enclosed volume Σ det[a, b, c]/6 of a closed triangle surface (> 0 if outward),
+    computed about a point near the surface (:func:`..mesh.volumes.exact_offset`): far from
+    the origin the determinants would cancel to noise."""
+    V = np.asarray(V, dtype=np.float64)
+    V = V - exact_offset(V)
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 

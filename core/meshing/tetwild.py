@@ -8,7 +8,10 @@ under that private name with its absolute import redirected to the private packa
 :func:`tetrahedralize` is used unchanged and pyvista is never imported.
 
 fTetWild may write files into the working directory; every call runs inside a fresh temporary
-directory.
+directory, in a child process (:mod:`.isolated`: pytetwild holds the GIL, so only a process can
+be stopped) that is killed after :func:`.isolated.time_limit` seconds, with the surface
+translated near the origin (:func:`..mesh.volumes.exact_offset`: fTetWild never returned on a
+sphere 1e9 from the origin).
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mesh.tetmesh import MeshError
+from ..mesh.errors import MeshError
+from ..mesh.volumes import exact_offset
+from . import isolated
 
 _PRIVATE = "_flatbundle_pytetwild"
 _MODULE: types.ModuleType | None = None
@@ -152,29 +157,45 @@ def tetrahedralize_surface(
     Returns ``(points (n,3) float64, tets (m,4) int64)``; tets may be of either orientation
     (:meth:`TetMesh.from_arrays` reorients). When ``stats`` is a dict it receives ``seconds``.
     """
-    mod = load_pytetwild()
+    load_pytetwild()
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int32)
     if V.ndim != 2 or V.shape[1] != 3 or F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
         raise MeshError(f"surface must be V (n,3) and F (k,3) triangles, got {V.shape}, {F.shape}")
-    t0 = time.perf_counter()
-    with _in_tempdir():
-        try:
-            pts, tets = mod.tetrahedralize(
-                V, F, edge_length_fac=float(edge_length_fac),
+    shift = exact_offset(V)
+    V = V - shift
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    vol = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    h = edge_length_abs or edge_length_fac * float(np.linalg.norm(np.ptp(V, axis=0)))
+    opts = dict(edge_length_fac=float(edge_length_fac),
                 edge_length_abs=None if edge_length_abs is None else float(edge_length_abs),
                 optimize=bool(optimize), simplify=bool(simplify), epsilon=float(epsilon),
                 stop_energy=float(stop_energy), coarsen=bool(coarsen),
                 num_threads=int(num_threads), num_opt_iter=int(num_opt_iter),
-                quiet=bool(quiet), loglevel=6 if quiet else 3,
-            )
-        except (RuntimeError, ValueError) as exc:
-            raise MeshError(f"fTetWild failed on this surface: {exc}") from exc
+                quiet=bool(quiet))
+    t0 = time.perf_counter()
+    out = isolated.call("tetwild", "_tetrahedralize_arrays", {"V": V, "F": F}, opts,
+                        isolated.time_limit(len(F), isolated.expected_tets(vol, h)),
+                        f"fTetWild on {len(F)} triangles")
     if stats is not None:
         stats["seconds"] = time.perf_counter() - t0
-    pts = np.asarray(pts, dtype=np.float64)
-    tets = np.asarray(tets, dtype=np.int64)
+    pts = np.asarray(out["points"], dtype=np.float64) + shift
+    tets = np.asarray(out["tets"], dtype=np.int64)
     if tets.size == 0:
         raise MeshError("fTetWild returned no tetrahedra: is the surface closed and does it "
                         "enclose a volume (outward orientation)?")
     return pts, tets
+
+
+def _tetrahedralize_arrays(V: np.ndarray, F: np.ndarray, quiet: bool = True,
+                           **opts) -> dict[str, np.ndarray]:
+    """:func:`tetrahedralize_surface`'s fTetWild call, in the child process (:mod:`.isolated`)."""
+    mod = load_pytetwild()
+    with _in_tempdir():
+        try:
+            pts, tets = mod.tetrahedralize(V, F, quiet=quiet, loglevel=6 if quiet else 3,
+                                           **opts)
+        except (RuntimeError, ValueError) as exc:
+            raise MeshError(f"fTetWild failed on this surface: {exc}") from exc
+    return {"points": np.asarray(pts, dtype=np.float64).reshape(-1, 3),
+            "tets": np.asarray(tets, dtype=np.int64).reshape(-1, 4)}

@@ -1,0 +1,149 @@
+"""External mesher calls in a child process that is killed at a deadline (issue 21).
+
+gmsh's C++ calls and fTetWild (pytetwild holds the GIL) cannot be interrupted in-process: a
+surface on which gmsh's ``classifySurfaces`` never returns would freeze the run. Every mesher
+call therefore runs in a fresh child Python (:func:`call`): the inputs go to it through an
+``.npz`` file in a private temporary folder, the resulting arrays come back the same way, and
+the child is killed when it is not done after :func:`time_limit` seconds (a base plus a rate
+per input triangle and per expected tet, :data:`BASE_SECONDS` ... ; ``$FLATBUNDLE_MESHER_TIMEOUT``
+sets a fixed limit in seconds). Past it :class:`..mesh.errors.MesherTimeout` is raised, and the
+callers try the next mesher.
+
+The child is started like the add-on's job child (``sys.executable``, which is Blender's own
+Python inside Blender's job child): it loads only the modules it needs from this package's
+folder, by path (no ``__init__`` of the package runs, so no ``bpy``, and it does not depend on
+the name the package is installed under). It stays in its parent's process group (a killed job
+takes it along) and, on Linux, dies with its parent (``PR_SET_PDEATHSIG``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..mesh.errors import MeshError, MesherTimeout
+
+#: the time limit of a mesher call: BASE_SECONDS + PER_TRIANGLE × input triangles +
+#: PER_TET × expected tets (seconds). Ordinary calls take far less: the trefoil at coarse
+#: 0.4 s, a 3k-triangle genus-2 solid at default 4 s, fTetWild on the trefoil at default 11 s
+#: (23k tets, 0.5 ms a tet).
+BASE_SECONDS = 60.0
+PER_TRIANGLE = 2e-3
+PER_TET = 2e-3
+ENV_LIMIT = "FLATBUNDLE_MESHER_TIMEOUT"
+_ROOT = Path(__file__).resolve().parents[2]  # the package's folder (it holds core/)
+_PRIVATE = "_flatbundle_mesher"
+
+_BOOT = """\
+import sys, types
+if sys.platform.startswith("linux"):
+    try:
+        import ctypes, signal
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except Exception:
+        pass
+root, name = sys.argv[1], sys.argv[2]
+for sub in ("", ".core", ".core.mesh", ".core.meshing"):
+    m = types.ModuleType(name + sub)
+    m.__path__ = [root + sub.replace(".", "/")]
+    sys.modules[name + sub] = m
+import importlib
+mod = importlib.import_module(name + ".core.meshing.isolated")
+sys.exit(mod.child_main(sys.argv[3:]))
+"""
+
+
+def time_limit(triangles: int = 0, tets: float = 0.0) -> float:
+    """Seconds a mesher call may take: ``$FLATBUNDLE_MESHER_TIMEOUT`` when set, else
+    ``BASE_SECONDS + PER_TRIANGLE·triangles + PER_TET·tets``."""
+    text = os.environ.get(ENV_LIMIT, "").strip()
+    if text:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if value > 0 and np.isfinite(value):
+            return value
+    return BASE_SECONDS + PER_TRIANGLE * float(triangles) + PER_TET * float(tets)
+
+
+def expected_tets(volume: float, size: float) -> float:
+    """About how many tets of edge ``size`` fill ``volume`` (a regular tet: size³/(6√2))."""
+    if not size > 0:
+        return 0.0
+    return abs(float(volume)) / (size**3 / (6 * 2**0.5))
+
+
+def call(module: str, function: str, arrays: dict[str, np.ndarray], options: dict,
+         limit: float, what: str) -> dict[str, np.ndarray]:
+    """Run ``<package>.core.meshing.<module>.<function>(**arrays, **options)`` (it returns a
+    dict of arrays) in a child process and return its arrays. Its :class:`MeshError` is raised
+    here again (same message and detail); a child that crashes is a :class:`MeshError`, one
+    that is not done after ``limit`` seconds is killed: :class:`MesherTimeout` (``what`` names
+    the call in the message)."""
+    folder = Path(tempfile.mkdtemp(prefix="flatbundle-mesher-"))
+    try:
+        np.savez(folder / "in.npz", **arrays)
+        (folder / "call.json").write_text(json.dumps(
+            {"module": module, "function": function, "options": options}))
+        with open(folder / "stderr.txt", "wb") as err:
+            proc = subprocess.Popen([sys.executable, "-c", _BOOT, str(_ROOT), _PRIVATE,
+                                     str(folder)], stdin=subprocess.DEVNULL,
+                                    stdout=subprocess.DEVNULL, stderr=err, cwd=folder)
+        t0 = time.perf_counter()
+        try:
+            code = proc.wait(timeout=limit)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise MesherTimeout(f"{what} did not finish within {limit:.4g} s and was stopped",
+                                seconds=limit) from None
+        except BaseException:  # Ctrl-C, a job cancelled: the child goes too
+            proc.kill()
+            proc.wait()
+            raise
+        return _result(folder, code, what, time.perf_counter() - t0)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _result(folder: Path, code: int, what: str, seconds: float) -> dict[str, np.ndarray]:
+    error = folder / "error.json"
+    if error.exists():
+        e = json.loads(error.read_text())
+        raise MeshError(e["message"], detail=e.get("detail", ""))
+    if code != 0 or not (folder / "out.npz").exists():
+        tail = (folder / "stderr.txt").read_text(errors="replace").strip().splitlines()
+        why = f": {tail[-1][:200]}" if tail else ""
+        raise MeshError(f"{what} crashed after {seconds:.3g} s (exit code {code}){why}")
+    with np.load(folder / "out.npz", allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def child_main(argv: list[str]) -> int:
+    """The child's side of :func:`call`: read the call, run it, write ``out.npz`` (or
+    ``error.json`` for a :class:`MeshError`)."""
+    import importlib
+
+    folder = Path(argv[0])
+    spec = json.loads((folder / "call.json").read_text())
+    with np.load(folder / "in.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    mod = importlib.import_module(f"{__package__}.{spec['module']}")
+    try:
+        out = getattr(mod, spec["function"])(**arrays, **spec["options"])
+    except MeshError as exc:
+        (folder / "error.json").write_text(json.dumps(
+            {"message": str(exc), "detail": getattr(exc, "detail", "")}))
+        return 0
+    np.savez(folder / "part.npz", **out)
+    os.replace(folder / "part.npz", folder / "out.npz")
+    return 0
