@@ -35,10 +35,13 @@ from functools import partial
 import numpy as np
 
 from ..mesh.domain import Domain
+from ..mesh.errors import MesherTimeout
 from ..mesh.tetmesh import MeshError, TetMesh
+from ..progress import warn
 from . import knots as kn
 from .cache import _cache_key, _cached_mesh, cache_dir, replace_failed_entry
 from .containers import BALL_SUBDIVISIONS, container_ball, container_box, icosphere_inradius
+from .isolated import ENV_LIMIT
 from .surfaces import (
     _check_input_surface,
     box_surface,
@@ -197,11 +200,14 @@ def _finish_gmsh(make_shells, n_boundary, expected_volume, params, use_cache, na
 def _with_retries(once, state, smaller, what: str, info: dict):
     """``once(state)`` (mesh + validate), retried up to ``MESH_RETRIES`` times with
     ``smaller(state)`` when validation raises :class:`MeshError`; the reasons go into
-    ``info["retries"]``."""
+    ``info["retries"]``. A mesher stopped at its time limit (:class:`MesherTimeout`) is not
+    retried (finer would take longer): the caller tries the next mesher."""
     first = None
     for attempt in range(MESH_RETRIES + 1):
         try:
             result = once(state)
+        except MesherTimeout:
+            raise
         except MeshError as exc:
             if attempt == MESH_RETRIES:
                 raise MeshError(f"{exc} (after {attempt} remeshing attempts with {what})",
@@ -372,34 +378,72 @@ def _complement(outer, surfaces, kind, resolution, use_cache, name, overrides, m
     Vo, Fo = outer
     expected = kn.enclosed_volume(Vo, Fo) - vol_in
     params = mesh_params(resolution, **overrides)
+    auto = (mesher or "auto") == "auto"
     mesher = resolve_mesher(mesher, generated=holes_at is not None)
+    timed_out = None
     if mesher == "gmsh":
-        from .gmsh_bridge import box_surface_grid, refine_surface
-
-        box = extra.get("box")
-
-        def shells(h):
-            if h is None:
-                return outer, [(Vi, Fi)], None
-            out = box_surface_grid(*box, h) if box is not None else refine_surface(Vo, Fo, h)
-            if holes_at is not None:
-                holes = holes_at(h)
-            else:  # one surface loop per connected component
-                _, lab = surface_components(Fi, len(Vi))
-                holes = [refine_surface(Vi, Fi[lab == k], h) for k in range(nb_in)]
-            exp = kn.enclosed_volume(*out) - sum(abs(kn.enclosed_volume(*q)) for q in holes)
-            return out, holes, exp
-
-        mesh, info, expected = _finish_gmsh(shells, 1 + nb_in, expected, params, use_cache,
-                                            name, GMSH_OPTIONS if holes_at is not None
-                                            else user_gmsh_options(gmsh_optimize), size_field)
-    else:
-        if size_field is not None:
-            raise MeshError("a size field needs the gmsh mesher (mesher='gmsh')")
-        V = np.concatenate([Vo, Vi])
-        F = np.concatenate([Fo, Fi[:, [0, 2, 1]] + len(Vo)])  # inner shells reversed
+        try:
+            return _complement_gmsh(outer, surfaces, kind, Vi, Fi, nb_in, expected, params,
+                                    use_cache, name, holes_at, size_field, gmsh_optimize,
+                                    extra)
+        except MesherTimeout as exc:
+            if not auto or size_field is not None:
+                raise
+            timed_out = next_mesher(exc, "fTetWild")
+    if size_field is not None:
+        raise MeshError("a size field needs the gmsh mesher (mesher='gmsh')")
+    V = np.concatenate([Vo, Vi])
+    F = np.concatenate([Fo, Fi[:, [0, 2, 1]] + len(Vo)])  # inner shells reversed
+    try:
         mesh, info = _finish(V, F, 1 + nb_in, expected, params, use_cache, name)
-        info["mesher"] = "tetwild"
+    except MesherTimeout as exc:
+        raise gave_up(exc, timed_out) from exc
+    info["mesher"] = "tetwild"
+    if timed_out:
+        info["mesher_reason"] = timed_out
+    return Domain(mesh=mesh, kind=kind, surfaces=[(np.asarray(a, float), np.asarray(b))
+                                                  for a, b in surfaces],
+                  expected_volume=expected, params=params, info=info, **extra)
+
+
+def gave_up(exc: MesherTimeout, before: str | None = None) -> MeshError:
+    """The error when the last mesher was stopped too (``before``: why the earlier one was
+    left): what timed out, and what to try."""
+    what = f"{before.rsplit(';', 1)[0]}; then {exc}" if before else str(exc)
+    return MeshError(f"{what}: try a coarser resolution or a simpler surface (fewer "
+                     f"triangles), or allow more time (${ENV_LIMIT} seconds)")
+
+
+def next_mesher(exc: MesherTimeout, fallback: str) -> str:
+    """The reason (and one warning line) for trying ``fallback`` after ``exc``."""
+    reason = f"{exc}; {fallback} fallback"
+    warn(reason)
+    return reason
+
+
+def _complement_gmsh(outer, surfaces, kind, Vi, Fi, nb_in, expected, params, use_cache, name,
+                     holes_at, size_field, gmsh_optimize, extra) -> Domain:
+    """:func:`_complement` with gmsh."""
+    Vo, Fo = outer
+    from .gmsh_bridge import box_surface_grid, refine_surface
+
+    box = extra.get("box")
+
+    def shells(h):
+        if h is None:
+            return outer, [(Vi, Fi)], None
+        out = box_surface_grid(*box, h) if box is not None else refine_surface(Vo, Fo, h)
+        if holes_at is not None:
+            holes = holes_at(h)
+        else:  # one surface loop per connected component
+            _, lab = surface_components(Fi, len(Vi))
+            holes = [refine_surface(Vi, Fi[lab == k], h) for k in range(nb_in)]
+        exp = kn.enclosed_volume(*out) - sum(abs(kn.enclosed_volume(*q)) for q in holes)
+        return out, holes, exp
+
+    mesh, info, expected = _finish_gmsh(shells, 1 + nb_in, expected, params, use_cache,
+                                        name, GMSH_OPTIONS if holes_at is not None
+                                        else user_gmsh_options(gmsh_optimize), size_field)
     return Domain(mesh=mesh, kind=kind, surfaces=[(np.asarray(a, float), np.asarray(b))
                                                   for a, b in surfaces],
                   expected_volume=expected, params=params, info=info, **extra)
@@ -484,19 +528,31 @@ def solid_tube(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
     kn.check_tube_clearance(curves, radius)
     V, F = kn.tube_surface(curves, radius, segments)
     names = [f"core-{k + 1}" for k in range(len(curves))]
+    timed_out = None
     if len(curves) == 1 and resolve_mesher(mesher, generated=True) == "gmsh":
         vol = kn.enclosed_volume(V, F)
         check_self_intersection(V, F, f"the tube of {name!r}")
         params = mesh_params(resolution, **overrides)
-        mesh, info, vol = _finish_gmsh(
-            lambda h: (gmsh_tube(curves[0], radius, segments, h), [],
-                       None if h is None else
-                       kn.enclosed_volume(*gmsh_tube(curves[0], radius, segments, h))),
-            1, vol, params, use_cache, name)
-        return Domain(mesh=mesh, kind="solid", surfaces=[(V, F)], loops=list(curves),
-                      component_names=names, expected_volume=vol, params=params, info=info,
-                      curves=curves, tube_radius=float(radius))
-    d = solid_domain(V, F, resolution=resolution, use_cache=use_cache, name=name,
-                     loops=list(curves), component_names=names,
-                     mesher="tetwild" if mesher in (None, "auto") else mesher, **overrides)
+        try:
+            mesh, info, vol = _finish_gmsh(
+                lambda h: (gmsh_tube(curves[0], radius, segments, h), [],
+                           None if h is None else
+                           kn.enclosed_volume(*gmsh_tube(curves[0], radius, segments, h))),
+                1, vol, params, use_cache, name)
+        except MesherTimeout as exc:
+            if mesher not in (None, "auto"):
+                raise
+            timed_out = next_mesher(exc, "fTetWild")
+        else:
+            return Domain(mesh=mesh, kind="solid", surfaces=[(V, F)], loops=list(curves),
+                          component_names=names, expected_volume=vol, params=params,
+                          info=info, curves=curves, tube_radius=float(radius))
+    try:
+        d = solid_domain(V, F, resolution=resolution, use_cache=use_cache, name=name,
+                         loops=list(curves), component_names=names,
+                         mesher="tetwild" if mesher in (None, "auto") else mesher, **overrides)
+    except MesherTimeout as exc:
+        raise gave_up(exc, timed_out) from exc
+    if timed_out:
+        d.info["mesher_reason"] = timed_out
     return Domain(**{**d.__dict__, "curves": curves, "tube_radius": float(radius)})

@@ -372,7 +372,7 @@ def remesh_surface(V: np.ndarray, F: np.ndarray, size: float,
     shift = exact_offset(V)
     out = isolated.call("gmsh_bridge", "_remesh_arrays", {"V": V - shift, "F": F},
                         {"size": float(size), "feature_angle": float(feature_angle)},
-                        isolated.time_limit(len(F)),
+                        isolated.time_limit(len(F), base=isolated.REMESH_BASE_SECONDS),
                         f"gmsh's surface remeshing of {len(F)} triangles")
     return out["V"] + shift, out["F"]
 

@@ -34,8 +34,11 @@ from ..mesh.errors import MeshError, MesherTimeout
 #: the time limit of a mesher call: BASE_SECONDS + PER_TRIANGLE × input triangles +
 #: PER_TET × expected tets (seconds). Ordinary calls take far less: the trefoil at coarse
 #: 0.4 s, a 3k-triangle genus-2 solid at default 4 s, fTetWild on the trefoil at default 11 s
-#: (23k tets, 0.5 ms a tet).
+#: (23k tets, 0.5 ms a tet). Surface remeshing (classification and 2D meshing) takes about
+#: 1 s for 45k triangles; it has the smaller base REMESH_BASE_SECONDS (its fallback, meshing
+#: the surface as it is, is ordinary).
 BASE_SECONDS = 60.0
+REMESH_BASE_SECONDS = 20.0
 PER_TRIANGLE = 2e-3
 PER_TET = 2e-3
 ENV_LIMIT = "FLATBUNDLE_MESHER_TIMEOUT"
@@ -61,9 +64,9 @@ sys.exit(mod.child_main(sys.argv[3:]))
 """
 
 
-def time_limit(triangles: int = 0, tets: float = 0.0) -> float:
+def time_limit(triangles: int = 0, tets: float = 0.0, base: float = BASE_SECONDS) -> float:
     """Seconds a mesher call may take: ``$FLATBUNDLE_MESHER_TIMEOUT`` when set, else
-    ``BASE_SECONDS + PER_TRIANGLE·triangles + PER_TET·tets``."""
+    ``base + PER_TRIANGLE·triangles + PER_TET·tets``."""
     text = os.environ.get(ENV_LIMIT, "").strip()
     if text:
         try:
@@ -72,7 +75,7 @@ def time_limit(triangles: int = 0, tets: float = 0.0) -> float:
             value = float("nan")
         if value > 0 and np.isfinite(value):
             return value
-    return BASE_SECONDS + PER_TRIANGLE * float(triangles) + PER_TET * float(tets)
+    return base + PER_TRIANGLE * float(triangles) + PER_TET * float(tets)
 
 
 def expected_tets(volume: float, size: float) -> float:

@@ -26,7 +26,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mesh.domain import Domain
+from ..mesh.errors import MesherTimeout
 from ..mesh.tetmesh import MeshError
+from ..progress import warn
 from . import domains as dm
 from .repair import flip_flat_triangles
 from .surfaces import _check_input_surface, check_self_intersection, surface_components
@@ -102,6 +104,9 @@ def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution, name: str,
     except MeshError as exc:
         info["surface_remeshed"] = False
         info["remesh_skipped"] = str(exc).splitlines()[0][:160]
+        if isinstance(exc, MesherTimeout):
+            info["remesh_timed_out"] = True
+            warn(f"{exc}; the surface is meshed as it is")
         return V, F
     info.update(surface_remeshed=True, input_triangles=int(len(F)),
                 remeshed_triangles=int(len(F2)))
@@ -215,6 +220,16 @@ def _build(V, F, which, mesher, name, resolution, margin, use_cache, extra):
     return dm.complement_in_ball([(V, F)], margin=margin, **kw)
 
 
+def _fallback(V, F, which, name, resolution, margin, use_cache, extra,
+              before: str | None) -> Domain:
+    """The domain meshed by fTetWild after gmsh (``before``: why gmsh was left, if it was
+    stopped); fTetWild stopped too: one :class:`MeshError` naming both and what to try."""
+    try:
+        return _build(V, F, which, "tetwild", name, resolution, margin, use_cache, extra)
+    except MesherTimeout as exc:
+        raise dm.gave_up(exc, before) from exc
+
+
 def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
                    resolution: str | dict | None = None, margin: float = 0.25,
                    mesher: str | None = "auto", name: str = "surface", use_cache: bool = True,
@@ -269,12 +284,19 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
             reason = f"{reason}; {note}" if note else reason
     except Slivers as exc:
         reason = f"{exc}: fTetWild"
-        d = _build(V, F, which, "tetwild", name, resolution, margin, use_cache, extra)
+        d = _fallback(V, F, which, name, resolution, margin, use_cache, extra, None)
+    except MesherTimeout as exc:
+        if first != "gmsh" or mesher == "gmsh":
+            raise dm.gave_up(exc) from exc
+        reason = dm.next_mesher(exc, "fTetWild")
+        d = _fallback(V, F, which, name, resolution, margin, use_cache, extra, reason)
     except MeshError as exc:
         if first != "gmsh" or mesher == "gmsh":
             raise
         reason = f"gmsh failed ({str(exc).splitlines()[0][:160]}); fTetWild fallback"
-        d = _build(V, F, which, "tetwild", name, resolution, margin, use_cache, extra)
+        d = _fallback(V, F, which, name, resolution, margin, use_cache, extra, None)
+    if notes.get("remesh_timed_out"):
+        reason = f"{reason} (surface not remeshed: {notes['remesh_skipped']})"
     d.info.update(notes)
     d.info["mesher"] = d.info.get("mesher", first)
     d.info["mesher_reason"] = reason

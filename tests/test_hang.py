@@ -1,0 +1,93 @@
+"""Nothing may hang (issue 21): every mesher call has a time limit and runs where it can be
+stopped, the next mesher is tried and the user is told; geometry far from the origin meshes."""
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flatbundle.core.app.cli import main
+from flatbundle.core.mesh.errors import MesherTimeout
+from flatbundle.core.mesh.surface_files import read_surface_file
+from flatbundle.core.meshing import isolated
+from flatbundle.core.meshing import knots as kn
+from flatbundle.core.meshing.gmsh_bridge import gmsh_available, remesh_surface
+from flatbundle.core.meshing.surfaces import sphere_surface
+from flatbundle.core.meshing.tetwild import tetwild_available
+from flatbundle.core.meshing.user_surfaces import surface_domain
+
+S = Path(__file__).parent / "fixtures" / "surfaces"
+needs_gmsh = pytest.mark.skipif(not gmsh_available(), reason="gmsh does not load here")
+needs_tetwild = pytest.mark.skipif(not tetwild_available(), reason="no fTetWild here")
+
+
+@needs_gmsh
+def test_a_remeshing_that_never_returns_is_stopped_at_its_limit(monkeypatch):
+    """gmsh's classifySurfaces does not return on the Blender union of two tori."""
+    V, F = read_surface_file(S / "genus2-union.obj")
+    monkeypatch.setenv(isolated.ENV_LIMIT, "1.5")
+    t0 = time.perf_counter()
+    with pytest.raises(MesherTimeout, match=r"remeshing of 2972 triangles did not finish "
+                                            r"within 1\.5 s"):
+        remesh_surface(V, F, 0.4)
+    assert time.perf_counter() - t0 < 6
+
+
+@needs_gmsh
+@needs_tetwild
+def test_the_genus2_union_meshes_and_the_report_says_what_was_stopped(monkeypatch, capsys):
+    """The remeshing is stopped (its limit made 2 s here), the surface is meshed as it is, and
+    the reason and one warning line say so."""
+    V, F = read_surface_file(S / "genus2-union.obj")
+    monkeypatch.delenv(isolated.ENV_LIMIT, raising=False)
+    monkeypatch.setattr(isolated, "REMESH_BASE_SECONDS", 2.0)
+    monkeypatch.setattr(isolated, "PER_TRIANGLE", 0.0)
+    d = surface_domain(V, F, "solid", resolution="coarse", use_cache=False)
+    err = capsys.readouterr().err
+    assert d.info["remesh_timed_out"] and d.mesh.n_tets > 0
+    assert "remeshing of 2972 triangles did not finish within 2 s" in d.info["mesher_reason"]
+    assert err.count("warning:") == 1 and "did not finish within 2 s" in err
+
+
+def test_the_limit_scales_with_the_input_and_can_be_set(monkeypatch):
+    monkeypatch.delenv(isolated.ENV_LIMIT, raising=False)
+    small, large = isolated.time_limit(1000, 1e4), isolated.time_limit(1e5, 1e6)
+    assert isolated.BASE_SECONDS < small < large
+    monkeypatch.setenv(isolated.ENV_LIMIT, "2.5")
+    assert isolated.time_limit(1e5, 1e6) == 2.5
+
+
+@needs_gmsh
+@needs_tetwild
+def test_every_mesher_stopped_is_one_line_that_says_what_to_try(monkeypatch, capsys, tmp_path):
+    monkeypatch.setenv(isolated.ENV_LIMIT, "0.05")
+    monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path / "cache"))
+    code = main(["mesh", str(S / "sphere.obj"), "--resolution", "coarse",
+                 "--out", str(tmp_path / "m.npz")])
+    out, err = capsys.readouterr()
+    lines = [ln for ln in err.strip().splitlines() if "warning:" not in ln]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err
+    assert "gmsh" in lines[0] and "fTetWild" in lines[0]
+    assert "did not finish" in lines[0] and "coarser resolution" in lines[0]
+
+
+def test_enclosed_volume_far_from_the_origin():
+    V, F = sphere_surface((0, 0, 0), 1.0, 3)
+    for shift in (1e9, 1e13):
+        s = np.array([shift, -shift, 0.5 * shift])
+        W = V + s  # W - s is exact (Sterbenz): the same polyhedron near the origin
+        assert kn.enclosed_volume(W, F) == pytest.approx(kn.enclosed_volume(W - s, F),
+                                                         rel=1e-12)
+
+
+@pytest.mark.parametrize("mesher", [
+    pytest.param("tetwild", marks=needs_tetwild), pytest.param("gmsh", marks=needs_gmsh)])
+def test_a_sphere_far_from_the_origin_meshes(mesher, monkeypatch):
+    """fTetWild never returned on a sphere 1e9 from the origin."""
+    monkeypatch.setenv(isolated.ENV_LIMIT, "30")
+    V, F = sphere_surface((1e9, 0, 0), 1.0, 3)
+    d = surface_domain(V, F, "solid", resolution="coarse", mesher=mesher, use_cache=False)
+    assert d.info["mesher"] == mesher
+    assert d.mesh.euclidean_volumes.sum() == pytest.approx(4 / 3 * np.pi, rel=0.02)
+    assert np.abs(d.mesh.points.mean(axis=0) - [1e9, 0, 0]).max() < 0.2
