@@ -54,20 +54,60 @@ def test_a_damaged_entry_is_removed_and_remeshed_with_one_warning(cache, capfd, 
     assert capfd.readouterr().err == ""
 
 
-def test_an_entry_that_fails_validation_is_replaced(cache):
-    """An entry holding a mesh that fails validation (here: a plain cube, one boundary
-    component) is remeshed smaller once, and the entry then holds the mesh that passed."""
+@pytest.mark.parametrize("wrong", ["cube", "cube, validated", "another domain's"])
+def test_an_entry_that_fails_validation_is_replaced_by_the_same_request(cache, capfd, wrong):
+    """An entry holding a mesh that fails validation (a plain cube, one boundary component,
+    raw or with a valid checksum; another domain's validated entry copied onto this name) is
+    the cache's fault, not the mesher's: it is removed with one warning and the domain is
+    meshed again with the SAME parameters (no finer retry), and the entry then holds it."""
     d = unknot()
     entry = Path(d.info["cache_file"])
-    cube = box_mesh(3)
-    np.savez(entry, points=cube.points, tets=cube.tets, seconds=1.0)
+    if wrong == "another domain's":
+        other = dm.link_complement(cv.unknot(1.0, 96), 0.25, 10, margin_abs=0.6,
+                                   resolution="coarse", mesher="gmsh")
+        entry.write_bytes(Path(other.info["cache_file"]).read_bytes())
+    else:
+        cube = box_mesh(3)
+        extra = ({"validated_checksum": np.array(mc.entry_checksum(cube.points, cube.tets))}
+                 if "validated" in wrong else {})
+        np.savez(entry, points=cube.points, tets=cube.tets, seconds=1.0, **extra)
+    capfd.readouterr()
     d2 = unknot()
-    assert d2.info.get("retries") and d2.info["replaces"] == str(entry)
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and f"the cached mesh {entry.name}" in err
+    assert "meshed again" in err
+    assert not d2.info.get("retries") and not d2.info.get("replaces")
+    assert d2.info["cached"] is False and np.array_equal(d2.mesh.tets, d.mesh.tets)
     with np.load(entry) as z:
-        assert len(z["tets"]) == d2.mesh.n_tets
+        assert np.array_equal(z["tets"], d.mesh.tets)
     d3 = unknot()
-    assert d3.info["cached"] is True and not d3.info.get("retries")
-    assert d3.mesh.n_tets == d2.mesh.n_tets
+    assert d3.info["cached"] is True and np.array_equal(d3.mesh.tets, d.mesh.tets)
+    assert capfd.readouterr().err == ""
+
+
+def test_a_fresh_mesh_that_fails_is_stored_with_its_error(cache, monkeypatch):
+    """The mesher's own output that fails validation is kept with its error: the same request
+    fails again at once (then remeshed finer, as before), and the finer mesh serves it."""
+    d = unknot()
+    entry = Path(d.info["cache_file"])
+    entry.unlink()
+    real = dm.validate_domain_mesh
+    seen = []
+
+    def strict_once(points, tets, *a, **kw):  # the first fresh mesh "fails"
+        seen.append(len(tets))
+        if len(seen) == 1:
+            raise mc.MeshError("the meshed domain has 3 boundary components, expected 2")
+        return real(points, tets, *a, **kw)
+
+    monkeypatch.setattr(dm, "validate_domain_mesh", strict_once)
+    d2 = unknot()
+    assert d2.info["retries"] and d2.info["replaces"] == str(entry)
+    with np.load(entry) as z:
+        assert len(z["tets"]) == d2.mesh.n_tets and mc.FAILED_KEY not in z.files
+    monkeypatch.setattr(dm, "validate_domain_mesh", real)
+    d3 = unknot()
+    assert d3.info["cached"] is True and d3.mesh.n_tets == d2.mesh.n_tets
 
 
 def test_orphaned_temporary_files_are_removed(cache):

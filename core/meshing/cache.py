@@ -7,7 +7,10 @@ input surface (:func:`_cache_key`). An entry whose mesh passed validation holds 
 (oriented) arrays and their ``validated_checksum`` (:func:`entry_checksum`, the digest
 :func:`..mesh.files.save_mesh` writes): a hit whose arrays still match it skips the manifold
 check (the domain's own checks, components, boundary and volume, still run); an entry without
-it, or whose arrays no longer match, is validated in full and, if it passes, rewritten with it.
+it, or whose arrays no longer match, is validated in full and, if it passes, rewritten with it;
+if it fails, the entry is removed with one warning and the domain is meshed again with the same
+parameters (only the mesher's own output, stored with its error, counts as the mesher's
+failure: :func:`_cached_mesh`).
 
 Nothing in the cache can stop a run: a damaged entry (truncated, empty, not an archive) is
 removed and meshed again with one warning line; a folder that cannot be written means no
@@ -181,17 +184,29 @@ def entry_checksum(points: np.ndarray, tets: np.ndarray) -> str:
                          np.asarray(EUCLIDEAN.params, dtype=np.float64))
 
 
-def load_entry(path: Path) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
-    """(points, tets, seconds, trusted) of a cache entry, or None if there is none; ``trusted``
-    when the entry carries the checksum of a validated mesh and its arrays still match it. A
-    damaged entry is removed (one warning) and counts as none. A read refreshes the entry's
-    time (LRU)."""
+#: an entry holding a fresh mesh that failed validation carries the error under this key
+FAILED_KEY = "failed_validation"
+#: every entry names its own key (its file's stem): a file copied or renamed onto another
+#: request's name is found out
+KEY_KEY = "cache_key"
+
+
+def load_entry(path: Path) -> tuple[np.ndarray, np.ndarray, float, bool, str | None] | None:
+    """(points, tets, seconds, trusted, failed) of a cache entry, or None if there is none;
+    ``trusted`` when the entry carries the checksum of a validated mesh and its arrays still
+    match it; ``failed``: the validation error of the mesher's own output stored there (the
+    arrays must match the checksum stored with it), else None. A damaged entry is removed
+    (one warning) and counts as none. A read refreshes the entry's time (LRU)."""
     if not path.exists():
         return None
     try:
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             pts, tets, sec = z["points"], z["tets"], float(z["seconds"])
             checksum = str(z[CHECKSUM_KEY]) if CHECKSUM_KEY in z.files else None
+            failed = str(z[FAILED_KEY]) if FAILED_KEY in z.files else None
+            key = str(z[KEY_KEY]) if KEY_KEY in z.files else path.stem
+        if key != path.stem:
+            raise ValueError(f"it holds the mesh of another request, {key}")
         if pts.ndim != 2 or pts.shape[1] != 3 or tets.ndim != 2 or tets.shape[1] != 4:
             raise ValueError(f"arrays of shape {pts.shape} and {tets.shape}")
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
@@ -205,7 +220,9 @@ def load_entry(path: Path) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
         os.utime(path)
     trusted = (checksum is not None and pts.dtype == np.float64 and tets.dtype == np.int64
                and checksum == entry_checksum(pts, tets))
-    return pts, tets, sec, trusted
+    if failed is not None and not trusted:
+        failed = None  # a failure note on other arrays than the mesher's: validate them
+    return pts, tets, sec, trusted and failed is None, failed
 
 
 def drop(path: Path) -> None:
@@ -215,13 +232,18 @@ def drop(path: Path) -> None:
 
 
 def store_entry(path: Path, points: np.ndarray, tets: np.ndarray, seconds: float,
-                validated: bool = False) -> bool:
+                validated: bool = False, failed: str | None = None) -> bool:
     """Write a cache entry atomically (with the :func:`entry_checksum` when ``validated``: the
-    arrays are those of a validated :class:`.TetMesh`), remove orphaned temporary files and
+    arrays are those of a validated :class:`.TetMesh`; or ``failed``: the mesher's output, with
+    its checksum and the validation error it raised), remove orphaned temporary files and
     prune to the size limit; a cache that cannot be written is skipped with one warning.
     Returns success."""
     path = Path(path)
-    extra = {CHECKSUM_KEY: np.array(entry_checksum(points, tets))} if validated else {}
+    extra = {CHECKSUM_KEY: np.array(entry_checksum(points, tets))} \
+        if validated or failed is not None else {}
+    if failed is not None:
+        extra[FAILED_KEY] = np.array(failed)
+    extra[KEY_KEY] = np.array(path.stem)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_orphans(path.parent)
@@ -239,26 +261,42 @@ def _cached_mesh(path: Path, use_cache: bool, info: dict, seconds_key: str, mesh
                  validate) -> TetMesh:
     """The validated mesh of the entry at ``path``, or of ``mesh_fn(stats)`` (then stored
     there). ``validate(points, tets, trusted) -> TetMesh`` raises :class:`MeshError`; with
-    ``trusted`` (the entry's checksum matches) it may skip the manifold check. A mesh that
-    passes is stored with its checksum; a fresh one that fails is stored raw (its failure is
-    then found again at once) and the error propagates (see the module docstring)."""
+    ``trusted`` (the entry's checksum matches) it may skip the manifold check.
+
+    Only the mesher's own output can fail for the caller (who then remeshes with other
+    parameters): a fresh mesh that fails is stored with its error (:data:`FAILED_KEY`), so
+    the same request fails again at once, and the error propagates. A cached mesh that fails
+    (another domain's mesh, an edited entry) is the cache's fault: it is removed with one
+    warning and the domain is meshed again with the same parameters, so what a run computes
+    never depends on the cache's history."""
     if use_cache:
         hit = load_entry(path)
         if hit is not None:
-            pts, tets, sec, trusted = hit
-            info.update({"cached": True, "seconds": 0.0, seconds_key: sec})
-            mesh = validate(pts, tets, trusted=trusted)
-            if not trusted:  # an old or edited entry that passed: next time it is trusted
-                store_entry(path, mesh.points, mesh.tets, sec, validated=True)
-            return mesh
+            pts, tets, sec, trusted, failed = hit
+            if failed is not None:
+                info.update({"cached": True, "seconds": 0.0, seconds_key: sec})
+                raise MeshError(failed)
+            try:
+                mesh = validate(pts, tets, trusted=trusted)
+            except MeshError as exc:
+                drop(path)
+                warn(f"the cached mesh {path.name} does not fit this domain "
+                     f"({str(exc).splitlines()[0][:160]}); it was removed and the domain is "
+                     "meshed again")
+            else:
+                info.update({"cached": True, "seconds": 0.0, seconds_key: sec})
+                if not trusted:  # an old or edited entry that passed: next time it is trusted
+                    store_entry(path, mesh.points, mesh.tets, sec, validated=True)
+                return mesh
     st: dict = {}
     pts, tets = mesh_fn(st)
     info.update({"cached": False, "seconds": st["seconds"], seconds_key: st["seconds"]})
     try:
         mesh = validate(pts, tets, trusted=False)
-    except MeshError:
+    except MeshError as exc:
         if use_cache:
-            store_entry(path, pts, tets, st["seconds"])
+            store_entry(path, np.asarray(pts, np.float64), np.asarray(tets, np.int64),
+                        st["seconds"], failed=str(exc))
         raise
     if use_cache:
         store_entry(path, mesh.points, mesh.tets, st["seconds"], validated=mesh.validated)
