@@ -9,8 +9,54 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import time
 from collections.abc import Iterator
 from pathlib import Path
+
+#: a temporary file of a write older than this (seconds) belongs to a killed process (its pid
+#: may have been reused)
+ORPHAN_AGE = 600.0
+#: the name of :func:`atomic_path`'s temporary files: ``.<stem>.tmp<pid><suffix>``
+TEMP_NAME = re.compile(r"^\.(?P<stem>.+)\.tmp(?P<pid>\d+)(?P<suffix>\.[^.]*)?$")
+
+
+def process_gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (never this process; a process that cannot be checked,
+    or another system than POSIX, counts as alive)."""
+    if os.name != "posix" or pid == os.getpid() or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def remove_stale_temps(folder: str | Path, age: float = ORPHAN_AGE,
+                       pattern: re.Pattern = TEMP_NAME) -> list[Path]:
+    """Remove the temporary files of killed writes in ``folder``: regular files named like
+    ``pattern`` (its group ``pid``) whose process is gone, or older than ``age`` seconds;
+    return them."""
+    removed: list[Path] = []
+    try:
+        candidates = [p for p in Path(folder).iterdir() if pattern.match(p.name)]
+    except OSError:
+        return removed
+    now = time.time()
+    for p in candidates:
+        try:
+            if not p.is_file() or p.is_symlink():
+                continue
+            pid = int(pattern.match(p.name).group("pid"))
+            if process_gone(pid) or (pid != os.getpid() and now - p.stat().st_mtime > age):
+                p.unlink()
+                removed.append(p)
+        except OSError:
+            continue
+    return removed
 
 
 @contextlib.contextmanager
@@ -18,9 +64,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` that is renamed onto it when the block ends
     without an exception (and removed otherwise). The suffix is kept, so writers that pick a
     format from the suffix still work; the name (``.<stem>.tmp<pid><suffix>``) says which
-    process wrote it, so the files of killed writes can be found."""
+    process wrote it, so the files of killed writes are found: each write first removes
+    those in its folder (:func:`remove_stale_temps`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(path.parent)
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     try:
         yield tmp

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from flatbundle.core.app.cli import main
+from flatbundle.core.atomic import ORPHAN_AGE
 from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.meshing import cache as mc
 from flatbundle.core.meshing import curves as cv
@@ -120,7 +121,7 @@ def test_orphaned_temporary_files_are_removed(cache):
                folder / f".{'1' * 32}.tmp{os.getppid()}.npz"]
     for p in orphans:
         p.write_bytes(b"half")
-    old = time.time() - 2 * mc.ORPHAN_AGE
+    old = time.time() - 2 * ORPHAN_AGE
     os.utime(orphans[2], (old, old))  # a live pid, but far too old for a write in progress
     live = folder / f".{'2' * 32}.tmp{os.getppid()}.npz"
     live.write_bytes(b"being written")

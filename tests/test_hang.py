@@ -1,6 +1,10 @@
 """Nothing may hang (issue 21): every mesher call has a time limit and runs where it can be
 stopped, the next mesher is tried and the user is told; geometry far from the origin meshes."""
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -8,6 +12,7 @@ import numpy as np
 import pytest
 
 from flatbundle.core.app.cli import main
+from flatbundle.core.atomic import ORPHAN_AGE
 from flatbundle.core.mesh.errors import MesherTimeout
 from flatbundle.core.mesh.surface_files import read_surface_file
 from flatbundle.core.meshing import isolated
@@ -17,7 +22,8 @@ from flatbundle.core.meshing.surfaces import sphere_surface
 from flatbundle.core.meshing.tetwild import tetwild_available
 from flatbundle.core.meshing.user_surfaces import surface_domain
 
-S = Path(__file__).parent / "fixtures" / "surfaces"
+FIXTURES = Path(__file__).parent / "fixtures"
+S = FIXTURES / "surfaces"
 needs_gmsh = pytest.mark.skipif(not gmsh_available(), reason="gmsh does not load here")
 needs_tetwild = pytest.mark.skipif(not tetwild_available(), reason="no fTetWild here")
 
@@ -32,6 +38,7 @@ def test_a_remeshing_that_never_returns_is_stopped_at_its_limit(monkeypatch):
                                             r"within 1\.5 s"):
         remesh_surface(V, F, 0.4)
     assert time.perf_counter() - t0 < 6
+    assert not list(Path(tempfile.gettempdir()).glob(f"{isolated.FOLDER_PREFIX}{os.getpid()}-*"))
 
 
 @needs_gmsh
@@ -91,3 +98,49 @@ def test_a_sphere_far_from_the_origin_meshes(mesher, monkeypatch):
     assert d.info["mesher"] == mesher
     assert d.mesh.euclidean_volumes.sum() == pytest.approx(4 / 3 * np.pi, rel=0.02)
     assert np.abs(d.mesh.points.mean(axis=0) - [1e9, 0, 0]).max() < 0.2
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_temporary_files_of_killed_writes_go_at_the_next_write(tmp_path, capsys):
+    """Only our pattern (``.<stem>.tmp<pid><suffix>``) of a process that is gone (or far too
+    old) is removed; a live write's file and a user's look-alike stay."""
+    dead = _dead_pid()
+    stale = [tmp_path / f".surface.tmp{dead}.ply", tmp_path / f".report.tmp{dead}.json",
+             tmp_path / f".mesh.tmp{dead}", tmp_path / f".old.tmp{os.getppid()}.obj"]
+    for p in stale:
+        p.write_bytes(b"half")
+    old = time.time() - 2 * ORPHAN_AGE
+    os.utime(stale[-1], (old, old))  # a live pid, but far too old for a write in progress
+    keep = [tmp_path / f".live.tmp{os.getppid()}.ply", tmp_path / f"notes.tmp{dead}.txt",
+            tmp_path / f".dir.tmp{dead}.ply"]
+    keep[0].write_bytes(b"being written")
+    keep[1].write_bytes(b"a user's file")
+    keep[2].mkdir()
+    code = main(["mesh", str(FIXTURES / "solid-torus.npz"), "--out", str(tmp_path / "m.npz")])
+    capsys.readouterr()
+    assert code == 0 and (tmp_path / "m.npz").exists()
+    assert not any(p.exists() for p in stale) and all(p.exists() for p in keep)
+
+
+def test_folders_of_killed_mesher_runs_are_removed(tmp_path):
+    dead = _dead_pid()
+    gone = tmp_path / f"{isolated.FOLDER_PREFIX}{dead}-abc"
+    (gone / "flatbundle-tetwild-x").mkdir(parents=True)
+    (gone / "in.npz").write_bytes(b"x")
+    empty_old = tmp_path / "flatbundle-tetwild-old"
+    empty_old.mkdir()
+    old = time.time() - 2 * ORPHAN_AGE
+    os.utime(empty_old, (old, old))
+    keep = [tmp_path / f"{isolated.FOLDER_PREFIX}{os.getpid()}-live",
+            tmp_path / "flatbundle-tetwild-fresh", tmp_path / "flatbundle-tetwild-full"]
+    for p in keep:
+        p.mkdir()
+    (keep[2] / "a.msh").write_bytes(b"x")
+    os.utime(keep[2], (old, old))
+    assert sorted(isolated.remove_stale_folders(tmp_path)) == sorted([gone, empty_old])
+    assert all(p.exists() for p in keep) and not gone.exists() and not empty_old.exists()

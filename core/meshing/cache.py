@@ -28,14 +28,13 @@ import hashlib
 import json
 import os
 import re
-import time
 import zipfile
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..atomic import atomic_path, remove_stale_temps
 from ..mesh.files import CHECKSUM_KEY, mesh_checksum
 from ..mesh.metric import EUCLIDEAN
 from ..mesh.tetmesh import MeshError, TetMesh
@@ -44,9 +43,6 @@ from ..progress import warn
 CACHE_VERSION = "domains-1"
 #: default size limit of the mesh cache in megabytes (``$FLATBUNDLE_CACHE_MAX_MB``)
 DEFAULT_LIMIT_MB = 1024
-#: a temporary file of a write older than this (seconds) belongs to a killed process
-ORPHAN_AGE = 600.0
-_TEMP = re.compile(r"^\.?[0-9a-f]{32}\.tmp(\d+)\.npz$")
 
 
 def cache_dir() -> Path:
@@ -87,40 +83,15 @@ def _entries(folder: Path) -> list[Path]:
         return []
 
 
-def _pid_gone(pid: int) -> bool:
-    if os.name != "posix" or pid == os.getpid():
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except OSError:
-        return False
-    return False
+#: the cache's temporary files, also those of older versions (no leading dot)
+_TEMP = re.compile(r"^\.?[0-9a-f]{32}\.tmp(?P<pid>\d+)\.npz$")
 
 
 def remove_orphans(folder: Path | None = None) -> list[Path]:
     """Remove the temporary files of writes that were killed (their process is gone, or
-    they are older than :data:`ORPHAN_AGE`); return them."""
-    folder = meshes_dir() if folder is None else Path(folder)
-    removed = []
-    try:
-        candidates = list(folder.iterdir())
-    except OSError:
-        return removed
-    now = time.time()
-    for p in candidates:
-        m = _TEMP.match(p.name)
-        if not m:
-            continue
-        try:
-            old = now - p.stat().st_mtime > ORPHAN_AGE
-            if old or _pid_gone(int(m.group(1))):
-                p.unlink()
-                removed.append(p)
-        except OSError:
-            continue
-    return removed
+    they are older than :data:`..atomic.ORPHAN_AGE`); return them."""
+    return remove_stale_temps(meshes_dir() if folder is None else Path(folder),
+                              pattern=_TEMP)
 
 
 def prune(limit: int | None = None, keep: Path | None = None) -> list[Path]:

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import ORPHAN_AGE, process_gone
 from ..mesh.errors import MeshError, MesherTimeout
 
 #: the time limit of a mesher call: BASE_SECONDS + PER_TRIANGLE × input triangles +
@@ -42,6 +43,7 @@ REMESH_BASE_SECONDS = 20.0
 PER_TRIANGLE = 2e-3
 PER_TET = 2e-3
 ENV_LIMIT = "FLATBUNDLE_MESHER_TIMEOUT"
+FOLDER_PREFIX = "flatbundle-mesher-"
 _ROOT = Path(__file__).resolve().parents[2]  # the package's folder (it holds core/)
 _PRIVATE = "_flatbundle_mesher"
 
@@ -62,6 +64,36 @@ import importlib
 mod = importlib.import_module(name + ".core.meshing.isolated")
 sys.exit(mod.child_main(sys.argv[3:]))
 """
+
+
+def remove_stale_folders(root: str | Path | None = None) -> list[Path]:
+    """Remove what killed runs left in the temporary folder ``root`` (default: the system's):
+    mesher folders (``flatbundle-mesher-<pid>-*``) whose process is gone, and empty
+    ``flatbundle-tetwild-*`` folders (of versions that made them there) older than
+    :data:`..atomic.ORPHAN_AGE`. Returns them."""
+    root = Path(tempfile.gettempdir() if root is None else root)
+    removed = []
+    try:
+        folders = [p for p in root.iterdir() if p.name.startswith(("flatbundle-mesher-",
+                                                                    "flatbundle-tetwild-"))]
+    except OSError:
+        return removed
+    now = time.time()
+    for p in folders:
+        try:
+            if not p.is_dir() or p.is_symlink():
+                continue
+            if p.name.startswith(FOLDER_PREFIX):
+                pid = p.name[len(FOLDER_PREFIX):].split("-")[0]
+                if pid.isdigit() and process_gone(int(pid)):
+                    shutil.rmtree(p, ignore_errors=True)
+                    removed.append(p)
+            elif not any(p.iterdir()) and now - p.stat().st_mtime > ORPHAN_AGE:
+                p.rmdir()
+                removed.append(p)
+        except OSError:
+            continue
+    return removed
 
 
 def time_limit(triangles: int = 0, tets: float = 0.0, base: float = BASE_SECONDS) -> float:
@@ -92,7 +124,8 @@ def call(module: str, function: str, arrays: dict[str, np.ndarray], options: dic
     here again (same message and detail); a child that crashes is a :class:`MeshError`, one
     that is not done after ``limit`` seconds is killed: :class:`MesherTimeout` (``what`` names
     the call in the message)."""
-    folder = Path(tempfile.mkdtemp(prefix="flatbundle-mesher-"))
+    remove_stale_folders()
+    folder = Path(tempfile.mkdtemp(prefix=f"{FOLDER_PREFIX}{os.getpid()}-"))
     try:
         np.savez(folder / "in.npz", **arrays)
         (folder / "call.json").write_text(json.dumps(

@@ -121,8 +121,10 @@ def tetwild_available() -> bool:
 
 @contextlib.contextmanager
 def _in_tempdir():
+    """A fresh working folder for fTetWild inside the current one (the mesher child's own
+    folder, which its parent removes even when the child is killed)."""
     old = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="flatbundle-tetwild-") as d:
+    with tempfile.TemporaryDirectory(prefix="flatbundle-tetwild-", dir=old) as d:
         os.chdir(d)
         try:
             yield Path(d)
