@@ -144,3 +144,55 @@ def test_folders_of_killed_mesher_runs_are_removed(tmp_path):
     os.utime(keep[2], (old, old))
     assert sorted(isolated.remove_stale_folders(tmp_path)) == sorted([gone, empty_old])
     assert all(p.exists() for p in keep) and not gone.exists() and not empty_old.exists()
+
+
+def _one_line_error(capsys, *argv) -> str:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    assert code == 2 and not out, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    return err
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
+@pytest.mark.parametrize("suffix", [".vtu", ".npz", ".stl", ".txt"])
+def test_a_fifo_is_refused_before_it_is_opened(tmp_path, capsys, suffix):
+    fifo = tmp_path / f"pipe{suffix}"
+    os.mkfifo(fifo)
+    err = _one_line_error(capsys, "mesh", str(fifo), "--out", str(tmp_path / "m.npz"))
+    assert "is a FIFO (named pipe), not a" in err and "regular file" in err
+
+
+@pytest.mark.skipif(not Path("/dev/urandom").exists(), reason="no /dev/urandom")
+def test_a_device_named_stl_is_refused(tmp_path, capsys):
+    dev = tmp_path / "random.stl"
+    dev.symlink_to("/dev/urandom")
+    err = _one_line_error(capsys, "mesh", str(dev), "--out", str(tmp_path / "m.npz"))
+    assert "is a character device, not a surface file" in err
+
+
+def test_a_folder_named_like_a_mesh_is_refused(tmp_path, capsys):
+    (tmp_path / "thing.obj").mkdir()
+    err = _one_line_error(capsys, "mesh", str(tmp_path / "thing.obj"), "--out",
+                          str(tmp_path / "m.npz"))
+    assert "is a folder, not a surface file" in err
+
+
+def test_a_file_larger_than_its_kind_allows_is_refused(tmp_path, capsys, monkeypatch):
+    from flatbundle.core.mesh import inputs
+
+    monkeypatch.setitem(inputs.MAX_BYTES, "surface", 1000)
+    err = _one_line_error(capsys, "mesh", str(S / "sphere.obj"), "--out",
+                          str(tmp_path / "m.npz"))
+    size = (S / "sphere.obj").stat().st_size
+    assert f"the surface file is {size / 1024:.3g} KB, larger than the limit of 1000 bytes" in err
+
+
+def test_a_vertex_that_is_not_finite_is_named(tmp_path, capsys):
+    text = (S / "sphere.obj").read_text().splitlines()
+    k = next(i for i, ln in enumerate(text) if ln.startswith("v "))
+    text[k + 2] = "v 0 inf 1"
+    bad = tmp_path / "inf.obj"
+    bad.write_text("\n".join(text) + "\n")
+    err = _one_line_error(capsys, "mesh", str(bad), "--out", str(tmp_path / "m.npz"))
+    assert "vertex 3 has a coordinate that is not a finite number" in err

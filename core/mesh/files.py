@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from .inputs import check_input_file
 from .tetmesh import MeshError, TetMesh
 
 __all__ = ["load_mesh", "save_mesh"]
@@ -129,10 +130,7 @@ def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
     from .metric import metric_from_spec
 
     path = Path(path)
-    if not path.exists():
-        raise MeshError(f"mesh file not found: {path}")
-    if path.is_dir():
-        raise MeshError(f"{path} is a folder, not a mesh file")
+    check_input_file(path, "mesh")
     name = path.stem
     if path.suffix == ".npz":
         z = _read_npz(path)

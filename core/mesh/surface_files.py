@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .inputs import check_finite, check_input_file
 from .tetmesh import MeshError
 
 __all__ = ["SURFACE_SUFFIXES", "read_surface_file"]
@@ -180,6 +181,7 @@ def read_surface_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if reader is None:
         raise MeshError(f"{path}: unsupported surface format {path.suffix!r}; use "
                         f"{', '.join(SURFACE_SUFFIXES)}")
+    check_input_file(path, "surface")
     try:
         V, F = reader(path)
     except (ValueError, IndexError, StopIteration, KeyError, UnicodeDecodeError) as exc:
@@ -189,6 +191,7 @@ def read_surface_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError(f"{path}: the file has no faces")
     if F.min() < 0 or F.max() >= len(V):
         raise MeshError(f"{path}: a face refers to a vertex that does not exist")
+    check_finite(path, V)
     return V, F
 
 
@@ -201,6 +204,7 @@ def read_polylines(path: str | Path) -> list[np.ndarray]:
     blank line (or a line starting with ``#``) between components; a component's last point
     may repeat its first. Each component needs at least 3 distinct points."""
     path = Path(path)
+    check_input_file(path, "curve")
     blocks: list[list[list[float]]] = [[]]
     try:
         for line in path.read_text(errors="replace").splitlines():
