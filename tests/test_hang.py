@@ -196,3 +196,31 @@ def test_a_vertex_that_is_not_finite_is_named(tmp_path, capsys):
     bad.write_text("\n".join(text) + "\n")
     err = _one_line_error(capsys, "mesh", str(bad), "--out", str(tmp_path / "m.npz"))
     assert "vertex 3 has a coordinate that is not a finite number" in err
+
+
+@needs_tetwild
+@needs_gmsh
+def test_a_preset_whose_gmsh_call_is_stopped_is_meshed_by_ftetwild(monkeypatch, capsys,
+                                                                    tmp_path):
+    """Generated surfaces (knot tubes) in auto mode: gmsh stopped -> fTetWild, not a finer
+    gmsh retry; the reason and one warning line say so."""
+    from flatbundle.core.meshing import curves as cv
+    from flatbundle.core.meshing import domains as dm
+    from flatbundle.core.meshing import gmsh_bridge
+
+    calls = []
+
+    def stopped(*a, **kw):
+        calls.append(1)
+        raise MesherTimeout("gmsh (delaunay) on 2000 boundary triangles did not finish "
+                            "within 1 s and was stopped", seconds=1.0)
+
+    monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
+    monkeypatch.setattr(gmsh_bridge, "mesh_region", stopped)
+    d = dm.link_complement(cv.unknot(1.0, 96), 0.3, 10, margin_abs=0.6, resolution="coarse")
+    err = capsys.readouterr().err
+    assert calls == [1] and d.info["mesher"] == "tetwild" and not d.info.get("retries")
+    assert d.info["mesher_reason"].startswith("gmsh (delaunay) on 2000 boundary triangles did "
+                                              "not finish within 1 s")
+    assert d.info["mesher_reason"].endswith("fTetWild fallback")
+    assert err.count("warning:") == 1 and "fTetWild fallback" in err
