@@ -18,6 +18,7 @@ takes it along) and, on Linux, dies with its parent (``PR_SET_PDEATHSIG``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -56,13 +57,16 @@ if sys.platform.startswith("linux"):
     except Exception:
         pass
 root, name = sys.argv[1], sys.argv[2]
+import json
+parent = json.loads(sys.argv[3])  # the caller's sys.path (Blender adds its extensions' there)
+sys.path[:] = parent + [p for p in sys.path if p not in parent]
 for sub in ("", ".core", ".core.mesh", ".core.meshing"):
     m = types.ModuleType(name + sub)
     m.__path__ = [root + sub.replace(".", "/")]
     sys.modules[name + sub] = m
 import importlib
 mod = importlib.import_module(name + ".core.meshing.isolated")
-sys.exit(mod.child_main(sys.argv[3:]))
+sys.exit(mod.child_main(sys.argv[4:]))
 """
 
 
@@ -130,11 +134,16 @@ def call(module: str, function: str, arrays: dict[str, np.ndarray], options: dic
         np.savez(folder / "in.npz", **arrays)
         (folder / "call.json").write_text(json.dumps(
             {"module": module, "function": function, "options": options}))
-        with open(folder / "stderr.txt", "wb") as err:
-            proc = subprocess.Popen([sys.executable, "-c", _BOOT, str(_ROOT), _PRIVATE,
-                                     str(folder)], stdin=subprocess.DEVNULL,
-                                    stdout=subprocess.DEVNULL, stderr=err, cwd=folder)
         t0 = time.perf_counter()
+        try:
+            with open(folder / "stderr.txt", "wb") as err:
+                proc = subprocess.Popen(
+                    [sys.executable, "-c", _BOOT, str(_ROOT), _PRIVATE, json.dumps(sys.path),
+                     str(folder)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                    stderr=err, cwd=folder)
+        except OSError:  # no Python to start here (an embedded interpreter): in-process
+            child_main([str(folder)])
+            return _result(folder, 0, what, time.perf_counter() - t0)
         try:
             code = proc.wait(timeout=limit)
         except subprocess.TimeoutExpired:
@@ -155,13 +164,38 @@ def _result(folder: Path, code: int, what: str, seconds: float) -> dict[str, np.
     error = folder / "error.json"
     if error.exists():
         e = json.loads(error.read_text())
-        raise MeshError(e["message"], detail=e.get("detail", ""))
+        raise _error_class(e)(e["message"], detail=e.get("detail", ""))
     if code != 0 or not (folder / "out.npz").exists():
         tail = (folder / "stderr.txt").read_text(errors="replace").strip().splitlines()
         why = f": {tail[-1][:200]}" if tail else ""
         raise MeshError(f"{what} crashed after {seconds:.3g} s (exit code {code}){why}")
     with np.load(folder / "out.npz", allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
+
+
+@contextlib.contextmanager
+def _in(folder: Path):
+    """Work in ``folder`` (fTetWild's files go there), then back."""
+    old = os.getcwd()
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+def _error_class(e: dict) -> type[MeshError]:
+    """The child's :class:`MeshError` subclass (e.g. ``GmshUnavailable``) by its module and
+    name, else :class:`MeshError`."""
+    import importlib
+
+    try:
+        cls = getattr(importlib.import_module(f"{__package__}.{e.get('module')}"),
+                      str(e.get("type")), MeshError)
+    except ImportError:
+        return MeshError
+    return cls if isinstance(cls, type) and issubclass(cls, MeshError) \
+        and cls is not MesherTimeout else MeshError
 
 
 def child_main(argv: list[str]) -> int:
@@ -175,10 +209,12 @@ def child_main(argv: list[str]) -> int:
         arrays = {k: z[k] for k in z.files}
     mod = importlib.import_module(f"{__package__}.{spec['module']}")
     try:
-        out = getattr(mod, spec["function"])(**arrays, **spec["options"])
+        with _in(folder):
+            out = getattr(mod, spec["function"])(**arrays, **spec["options"])
     except MeshError as exc:
         (folder / "error.json").write_text(json.dumps(
-            {"message": str(exc), "detail": getattr(exc, "detail", "")}))
+            {"message": str(exc), "detail": getattr(exc, "detail", ""),
+             "module": spec["module"], "type": type(exc).__name__}))
         return 0
     np.savez(folder / "part.npz", **out)
     os.replace(folder / "part.npz", folder / "out.npz")
