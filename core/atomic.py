@@ -14,8 +14,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-#: a temporary file of a write older than this (seconds) belongs to a killed process (its pid
-#: may have been reused)
+#: in a folder of our own (the mesh cache), a temporary file of a write older than this
+#: (seconds) belongs to a killed process (its pid may have been reused)
 ORPHAN_AGE = 600.0
 #: the name of :func:`atomic_path`'s temporary files: ``.<stem>.tmp<pid><suffix>``
 TEMP_NAME = re.compile(r"^\.(?P<stem>.+)\.tmp(?P<pid>\d+)(?P<suffix>\.[^.]*)?$")
@@ -35,11 +35,11 @@ def process_gone(pid: int) -> bool:
     return False
 
 
-def remove_stale_temps(folder: str | Path, age: float = ORPHAN_AGE,
+def remove_stale_temps(folder: str | Path, age: float = float("inf"),
                        pattern: re.Pattern = TEMP_NAME) -> list[Path]:
     """Remove the temporary files of killed writes in ``folder``: regular files named like
-    ``pattern`` (its group ``pid``) whose process is gone, or older than ``age`` seconds;
-    return them."""
+    ``pattern`` (its group ``pid``) whose process is gone, or older than ``age`` seconds (a
+    folder of our own, where a pid may have been reused: the cache's); return them."""
     removed: list[Path] = []
     try:
         candidates = [p for p in Path(folder).iterdir() if pattern.match(p.name)]
@@ -65,7 +65,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     without an exception (and removed otherwise). The suffix is kept, so writers that pick a
     format from the suffix still work; the name (``.<stem>.tmp<pid><suffix>``) says which
     process wrote it, so the files of killed writes are found: each write first removes
-    those in its folder (:func:`remove_stale_temps`)."""
+    those of processes that are gone in its folder (:func:`remove_stale_temps`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(path.parent)

@@ -107,20 +107,21 @@ def _dead_pid() -> int:
 
 
 def test_temporary_files_of_killed_writes_go_at_the_next_write(tmp_path, capsys):
-    """Only our pattern (``.<stem>.tmp<pid><suffix>``) of a process that is gone (or far too
-    old) is removed; a live write's file and a user's look-alike stay."""
+    """Only our pattern (``.<stem>.tmp<pid><suffix>``) of a process that is gone is removed;
+    a live process's file (even an old one: not our folder) and a user's look-alike stay."""
     dead = _dead_pid()
     stale = [tmp_path / f".surface.tmp{dead}.ply", tmp_path / f".report.tmp{dead}.json",
-             tmp_path / f".mesh.tmp{dead}", tmp_path / f".old.tmp{os.getppid()}.obj"]
+             tmp_path / f".mesh.tmp{dead}"]
     for p in stale:
         p.write_bytes(b"half")
-    old = time.time() - 2 * ORPHAN_AGE
-    os.utime(stale[-1], (old, old))  # a live pid, but far too old for a write in progress
     keep = [tmp_path / f".live.tmp{os.getppid()}.ply", tmp_path / f"notes.tmp{dead}.txt",
-            tmp_path / f".dir.tmp{dead}.ply"]
+            tmp_path / f".dir.tmp{dead}.ply", tmp_path / f".old.tmp{os.getppid()}.obj"]
     keep[0].write_bytes(b"being written")
     keep[1].write_bytes(b"a user's file")
     keep[2].mkdir()
+    keep[3].write_bytes(b"old")
+    old = time.time() - 2 * ORPHAN_AGE
+    os.utime(keep[3], (old, old))
     code = main(["mesh", str(FIXTURES / "solid-torus.npz"), "--out", str(tmp_path / "m.npz")])
     capsys.readouterr()
     assert code == 0 and (tmp_path / "m.npz").exists()
@@ -224,3 +225,19 @@ def test_a_preset_whose_gmsh_call_is_stopped_is_meshed_by_ftetwild(monkeypatch, 
                                               "not finish within 1 s")
     assert d.info["mesher_reason"].endswith("fTetWild fallback")
     assert err.count("warning:") == 1 and "fTetWild fallback" in err
+
+
+def test_the_mesher_child_loads_little_and_crashes_are_errors(monkeypatch):
+    """The child loads no bpy and no package __init__ (nor scipy): a small overhead per call;
+    a child that dies is one MeshError, a sleeping one is stopped at the limit."""
+    monkeypatch.delenv(isolated.ENV_LIMIT, raising=False)
+    t0 = time.perf_counter()
+    out = isolated.call("isolated", "_probe", {}, {}, 30, "the probe")
+    assert time.perf_counter() - t0 < 5
+    assert list(out["loaded"]) == []
+    with pytest.raises(isolated.MeshError, match=r"the probe crashed after .* \(exit code 3\)"):
+        isolated.call("isolated", "_probe", {}, {"exit_code": 3}, 30, "the probe")
+    t0 = time.perf_counter()
+    with pytest.raises(MesherTimeout, match="the probe did not finish within 0.5 s"):
+        isolated.call("isolated", "_probe", {}, {"sleep": 30.0}, 0.5, "the probe")
+    assert time.perf_counter() - t0 < 5

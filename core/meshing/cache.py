@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path, remove_stale_temps
+from ..atomic import ORPHAN_AGE, atomic_path, remove_stale_temps
 from ..mesh.files import CHECKSUM_KEY, mesh_checksum
 from ..mesh.metric import EUCLIDEAN
 from ..mesh.tetmesh import MeshError, TetMesh
@@ -91,7 +91,7 @@ def remove_orphans(folder: Path | None = None) -> list[Path]:
     """Remove the temporary files of writes that were killed (their process is gone, or
     they are older than :data:`..atomic.ORPHAN_AGE`); return them."""
     return remove_stale_temps(meshes_dir() if folder is None else Path(folder),
-                              pattern=_TEMP)
+                              age=ORPHAN_AGE, pattern=_TEMP)
 
 
 def prune(limit: int | None = None, keep: Path | None = None) -> list[Path]:

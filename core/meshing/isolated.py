@@ -219,3 +219,14 @@ def child_main(argv: list[str]) -> int:
     np.savez(folder / "part.npz", **out)
     os.replace(folder / "part.npz", folder / "out.npz")
     return 0
+
+
+def _probe(exit_code: int = -1, sleep: float = 0.0) -> dict[str, np.ndarray]:
+    """A self-check of the child (tests): which heavy modules it loaded; ``sleep`` seconds
+    first, and ``exit_code`` ≥ 0 ends it abruptly as a crashing mesher would (HXT's abort)."""
+    time.sleep(sleep)
+    if exit_code >= 0:
+        os._exit(exit_code)
+    return {"loaded": np.array([m for m in ("bpy", "scipy", "gmsh", "flatbundle")
+                                if m in sys.modules], dtype=str),
+            "modules": np.array(len(sys.modules))}
