@@ -241,3 +241,16 @@ def test_the_mesher_child_loads_little_and_crashes_are_errors(monkeypatch):
     with pytest.raises(MesherTimeout, match="the probe did not finish within 0.5 s"):
         isolated.call("isolated", "_probe", {}, {"sleep": 30.0}, 0.5, "the probe")
     assert time.perf_counter() - t0 < 5
+
+
+@needs_gmsh
+@needs_tetwild
+@pytest.mark.parametrize("domain", ["box", "ball"])
+def test_a_complement_with_every_mesher_stopped_names_both(monkeypatch, domain):
+    monkeypatch.setenv(isolated.ENV_LIMIT, "0.05")
+    V, F = sphere_surface((0, 0, 0), 1.0, 2)
+    with pytest.raises(isolated.MeshError) as info:
+        surface_domain(V, F, domain, resolution="coarse", use_cache=False)
+    msg = str(info.value)
+    assert msg.startswith("gmsh (delaunay) on") and "; then fTetWild on" in msg
+    assert msg.count("try a coarser resolution") == 1

@@ -397,6 +397,8 @@ def _complement(outer, surfaces, kind, resolution, use_cache, name, overrides, m
     try:
         mesh, info = _finish(V, F, 1 + nb_in, expected, params, use_cache, name)
     except MesherTimeout as exc:
+        if not auto:  # the caller chose fTetWild (after its own gmsh try, maybe): its call
+            raise
         raise gave_up(exc, timed_out) from exc
     info["mesher"] = "tetwild"
     if timed_out:
