@@ -46,7 +46,11 @@ def test_a_remeshing_that_never_returns_is_stopped_at_its_limit(monkeypatch):
 def test_the_genus2_union_meshes_and_the_report_says_what_was_stopped(monkeypatch, capsys):
     """The remeshing is stopped (its limit made 2 s here), the surface is meshed as it is, and
     the reason and one warning line say so."""
+    from flatbundle.core.mesh.trisurf import FLAT_AREA
+    from flatbundle.core.meshing import user_surfaces
+
     V, F = read_surface_file(S / "genus2-union.obj")
+    monkeypatch.setattr(user_surfaces, "REMESH_NEAR_FLAT", FLAT_AREA)  # the seam as it is
     monkeypatch.delenv(isolated.ENV_LIMIT, raising=False)
     monkeypatch.setattr(isolated, "REMESH_BASE_SECONDS", 2.0)
     monkeypatch.setattr(isolated, "PER_TRIANGLE", 0.0)
@@ -55,6 +59,19 @@ def test_the_genus2_union_meshes_and_the_report_says_what_was_stopped(monkeypatc
     assert d.info["remesh_timed_out"] and d.mesh.n_tets > 0
     assert "remeshing of 2972 triangles did not finish within 2 s" in d.info["mesher_reason"]
     assert err.count("warning:") == 1 and "did not finish within 2 s" in err
+
+
+@needs_gmsh
+def test_the_union_seam_is_flipped_before_remeshing_so_it_does_not_hang(monkeypatch):
+    """The cause on the Boolean union: 290 nearly flat triangles along its seam; flipped in the
+    remeshing's input, gmsh's reparametrization returns (0.5 s) instead of never."""
+    from flatbundle.core.meshing.user_surfaces import maybe_remesh
+
+    V, F = read_surface_file(S / "genus2-union.obj")
+    monkeypatch.setenv(isolated.ENV_LIMIT, "15")
+    info: dict = {}
+    maybe_remesh(V, F, "coarse", "union", info)
+    assert info["near_flat_flipped"] == 290 and not info.get("remesh_timed_out")
 
 
 def test_the_limit_scales_with_the_input_and_can_be_set(monkeypatch):

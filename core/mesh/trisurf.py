@@ -32,8 +32,9 @@ def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return N
 
 
-def flat_triangles(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Indices of the flat (zero-area) triangles: |n_T| ≤ FLAT_AREA · s² (module doc)."""
+def flat_triangles(V: np.ndarray, F: np.ndarray, area: float = FLAT_AREA) -> np.ndarray:
+    """Indices of the flat (zero-area) triangles: |n_T| ≤ ``area`` · s² (module doc; a larger
+    ``area`` finds nearly flat ones)."""
     area2 = np.linalg.norm(face_vectors(V, F), axis=1)
     scale = float(np.ptp(V, axis=0).max()) if len(V) else 1.0
-    return np.flatnonzero(area2 <= FLAT_AREA * (scale or 1.0) ** 2)
+    return np.flatnonzero(area2 <= area * (scale or 1.0) ** 2)

@@ -13,21 +13,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh.trisurf import flat_triangles
+from ..mesh.trisurf import FLAT_AREA, flat_triangles
 
 
-def flip_flat_triangles(V: np.ndarray, F: np.ndarray, rounds: int = 4
-                        ) -> tuple[np.ndarray, int]:
+def flip_flat_triangles(V: np.ndarray, F: np.ndarray, rounds: int = 4,
+                        area: float = FLAT_AREA) -> tuple[np.ndarray, int]:
     """(F with flat triangles flipped away, number of flips). Each round flips, at once, every
     flat triangle whose longest edge has one neighbour that is not flat and not claimed by
     another flip, unless the new edge cd exists already; what is left stays (the surface
     checks then name it). ``F`` must be a closed, consistently oriented surface for a flip
-    to apply; anything else is left alone."""
+    to apply; anything else is left alone. ``area``: the flatness bound of
+    :func:`..mesh.trisurf.flat_triangles` (larger: nearly flat triangles too, which moves the
+    surface by about their height)."""
     V = np.asarray(V, np.float64)
     F = np.array(F, dtype=np.int64)
     n, total = len(V), 0
     for _ in range(rounds):  # a few rounds of vectorized flips, not a loop over triangles
-        bad = flat_triangles(V, F)  # the zero-area test of check_closed_surface
+        bad = flat_triangles(V, F, area)  # by default the zero-area test of the checks
         if len(bad) == 0:
             break
         P = V[F[bad]]

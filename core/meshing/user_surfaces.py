@@ -61,6 +61,12 @@ SKINNY_DEGREES = 5.0
 #: (0.1–1.4°) on every remeshed input measured (the text, the 8k model at preview, the 45k at
 #: default), so its first mesh was thrown away each time (8k at preview: 0.27 s + 0.68 s).
 SLIVER_DEGREES = 3.0
+#: nearly flat triangles (twice the area ≤ this × the bounding box's side², see
+#: :func:`..mesh.trisurf.flat_triangles`) are flipped away in the copy gmsh remeshes: the seam
+#: of a Blender Boolean union of two tori has 290 of them (areas down to 7e-11), on which
+#: gmsh's reparametrization in ``classifySurfaces`` never returned; flipped, the surface
+#: remeshes in 0.5 s. Only the remeshing's input changes (its result is checked as before).
+REMESH_NEAR_FLAT = 1e-8
 
 
 def skinny_fraction(V: np.ndarray, F: np.ndarray) -> float:
@@ -93,8 +99,11 @@ def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution, name: str,
     else:
         return V, F
     info["remesh_reason"] = why
+    Fr, near_flat = flip_flat_triangles(V, F, rounds=10, area=REMESH_NEAR_FLAT)
+    if near_flat:
+        info["near_flat_flipped"] = near_flat
     try:
-        V2, F2 = remesh_surface(V, F, size)
+        V2, F2 = remesh_surface(V, Fr, size)
         F2, _ = check_user_surface(V2, F2, name)
         v0, v2 = abs(enclosed_volume(V, F)), abs(enclosed_volume(V2, F2))
         if abs(v2 - v0) > REMESH_VOLUME_RTOL * v0:
