@@ -271,3 +271,19 @@ def test_a_complement_with_every_mesher_stopped_names_both(monkeypatch, domain):
     msg = str(info.value)
     assert msg.startswith("gmsh (delaunay) on") and "; then fTetWild on" in msg
     assert msg.count("try a coarser resolution") == 1
+
+
+@pytest.mark.skipif(not hasattr(__import__("signal"), "setitimer"), reason="POSIX only")
+def test_a_mesher_child_whose_parent_is_gone_ends_itself(tmp_path):
+    """Nobody kills it (as when its parent died on macOS): it ends at its own deadline."""
+    import json
+
+    np.savez(tmp_path / "in.npz")
+    (tmp_path / "call.json").write_text(json.dumps(
+        {"module": "isolated", "function": "_probe", "options": {"sleep": 60.0}}))
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", isolated._BOOT, str(isolated._ROOT),
+                           isolated._PRIVATE, json.dumps(sys.path), "1.0", str(tmp_path)],
+                          timeout=30, capture_output=True)
+    assert proc.returncode != 0 and time.perf_counter() - t0 < 10
+    assert not (tmp_path / "out.npz").exists()

@@ -4,16 +4,19 @@ gmsh's C++ calls and fTetWild (pytetwild holds the GIL) cannot be interrupted in
 surface on which gmsh's ``classifySurfaces`` never returns would freeze the run. Every mesher
 call therefore runs in a fresh child Python (:func:`call`): the inputs go to it through an
 ``.npz`` file in a private temporary folder, the resulting arrays come back the same way, and
-the child is killed when it is not done after :func:`time_limit` seconds (a base plus a rate
-per input triangle and per expected tet, :data:`BASE_SECONDS` ... ; ``$FLATBUNDLE_MESHER_TIMEOUT``
-sets a fixed limit in seconds). Past it :class:`..mesh.errors.MesherTimeout` is raised, and the
+the child is killed when it is not done after :func:`time_limit` seconds (:data:`BASE_SECONDS`,
+or :data:`REMESH_BASE_SECONDS` for surface remeshing, plus :data:`PER_TRIANGLE` per input
+triangle and :data:`PER_TET` per expected tet; ``$FLATBUNDLE_MESHER_TIMEOUT`` sets a fixed
+limit in seconds). Past it :class:`..mesh.errors.MesherTimeout` is raised, and the
 callers try the next mesher.
 
 The child is started like the add-on's job child (``sys.executable``, which is Blender's own
 Python inside Blender's job child): it loads only the modules it needs from this package's
 folder, by path (no ``__init__`` of the package runs, so no ``bpy``, and it does not depend on
 the name the package is installed under). It stays in its parent's process group (a killed job
-takes it along) and, on Linux, dies with its parent (``PR_SET_PDEATHSIG``).
+takes it along), on Linux dies with its parent (``PR_SET_PDEATHSIG``), and on POSIX ends
+itself :data:`CHILD_GRACE` seconds after its limit (``SIGALRM``, whose default action works
+while C++ holds the GIL), should its parent be gone.
 """
 
 from __future__ import annotations
@@ -45,17 +48,22 @@ PER_TRIANGLE = 2e-3
 PER_TET = 2e-3
 ENV_LIMIT = "FLATBUNDLE_MESHER_TIMEOUT"
 FOLDER_PREFIX = "flatbundle-mesher-"
+#: the child ends itself this many seconds after its limit (its parent kills it at the limit)
+CHILD_GRACE = 5.0
 _ROOT = Path(__file__).resolve().parents[2]  # the package's folder (it holds core/)
 _PRIVATE = "_flatbundle_mesher"
 
 _BOOT = """\
-import sys, types
+import signal, sys, types
 if sys.platform.startswith("linux"):
     try:
-        import ctypes, signal
+        import ctypes
         ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except Exception:
         pass
+if hasattr(signal, "setitimer"):  # its own deadline, should its parent be gone (macOS)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.setitimer(signal.ITIMER_REAL, float(sys.argv[4]))
 root, name = sys.argv[1], sys.argv[2]
 import json
 parent = json.loads(sys.argv[3])  # the caller's sys.path (Blender adds its extensions' there)
@@ -66,7 +74,7 @@ for sub in ("", ".core", ".core.mesh", ".core.meshing"):
     sys.modules[name + sub] = m
 import importlib
 mod = importlib.import_module(name + ".core.meshing.isolated")
-sys.exit(mod.child_main(sys.argv[4:]))
+sys.exit(mod.child_main(sys.argv[5:]))
 """
 
 
@@ -139,7 +147,8 @@ def call(module: str, function: str, arrays: dict[str, np.ndarray], options: dic
             with open(folder / "stderr.txt", "wb") as err:
                 proc = subprocess.Popen(
                     [sys.executable, "-c", _BOOT, str(_ROOT), _PRIVATE, json.dumps(sys.path),
-                     str(folder)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                     repr(float(limit) + CHILD_GRACE), str(folder)], stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL,
                     stderr=err, cwd=folder)
         except OSError:  # no Python to start here (an embedded interpreter): in-process
             child_main([str(folder)])
