@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from .inputs import check_input_file
 from .tetmesh import MeshError, TetMesh
 
 __all__ = ["load_mesh", "load_named_mesh", "save_mesh"]
@@ -127,10 +128,7 @@ def load_mesh(path: str | Path, check_manifold: bool = True) -> TetMesh:
     ``metric_params``) or any volume format meshio reads (``.vtu``, ``.msh``, ``.mesh``, ...).
     Every unreadable file raises :class:`MeshError` (one line saying what the file should be)."""
     path = Path(path)
-    if not path.exists():
-        raise MeshError(f"mesh file not found: {path}")
-    if path.is_dir():
-        raise MeshError(f"{path} is a folder, not a mesh file")
+    check_input_file(path, "mesh")
     name = path.stem
     if path.suffix == ".npz":
         return _npz_mesh(_read_npz(path), path, check_manifold)

@@ -7,7 +7,10 @@ input surface (:func:`_cache_key`). An entry whose mesh passed validation holds 
 (oriented) arrays and their ``validated_checksum`` (:func:`entry_checksum`, the digest
 :func:`..mesh.files.save_mesh` writes): a hit whose arrays still match it skips the manifold
 check (the domain's own checks, components, boundary and volume, still run); an entry without
-it, or whose arrays no longer match, is validated in full and, if it passes, rewritten with it.
+it, or whose arrays no longer match, is validated in full and, if it passes, rewritten with it;
+if it fails, the entry is removed with one warning and the domain is meshed again with the same
+parameters (only the mesher's own output, stored with its error, counts as the mesher's
+failure: :func:`_cached_mesh`).
 
 Nothing in the cache can stop a run: a damaged entry (truncated, empty, not an archive) is
 removed and meshed again with one warning line; a folder that cannot be written means no
@@ -25,14 +28,13 @@ import hashlib
 import json
 import os
 import re
-import time
 import zipfile
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..atomic import ORPHAN_AGE, atomic_path, remove_stale_temps
 from ..mesh.files import CHECKSUM_KEY, mesh_checksum
 from ..mesh.metric import EUCLIDEAN
 from ..mesh.tetmesh import MeshError, TetMesh
@@ -41,9 +43,6 @@ from ..progress import warn
 CACHE_VERSION = "domains-1"
 #: default size limit of the mesh cache in megabytes (``$FLATBUNDLE_CACHE_MAX_MB``)
 DEFAULT_LIMIT_MB = 1024
-#: a temporary file of a write older than this (seconds) belongs to a killed process
-ORPHAN_AGE = 600.0
-_TEMP = re.compile(r"^\.?[0-9a-f]{32}\.tmp(\d+)\.npz$")
 
 
 def cache_dir() -> Path:
@@ -84,40 +83,15 @@ def _entries(folder: Path) -> list[Path]:
         return []
 
 
-def _pid_gone(pid: int) -> bool:
-    if os.name != "posix" or pid == os.getpid():
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    except OSError:
-        return False
-    return False
+#: the cache's temporary files, also those of older versions (no leading dot)
+_TEMP = re.compile(r"^\.?[0-9a-f]{32}\.tmp(?P<pid>\d+)\.npz$")
 
 
 def remove_orphans(folder: Path | None = None) -> list[Path]:
     """Remove the temporary files of writes that were killed (their process is gone, or
-    they are older than :data:`ORPHAN_AGE`); return them."""
-    folder = meshes_dir() if folder is None else Path(folder)
-    removed = []
-    try:
-        candidates = list(folder.iterdir())
-    except OSError:
-        return removed
-    now = time.time()
-    for p in candidates:
-        m = _TEMP.match(p.name)
-        if not m:
-            continue
-        try:
-            old = now - p.stat().st_mtime > ORPHAN_AGE
-            if old or _pid_gone(int(m.group(1))):
-                p.unlink()
-                removed.append(p)
-        except OSError:
-            continue
-    return removed
+    they are older than :data:`..atomic.ORPHAN_AGE`); return them."""
+    return remove_stale_temps(meshes_dir() if folder is None else Path(folder),
+                              age=ORPHAN_AGE, pattern=_TEMP)
 
 
 def prune(limit: int | None = None, keep: Path | None = None) -> list[Path]:
@@ -181,17 +155,29 @@ def entry_checksum(points: np.ndarray, tets: np.ndarray) -> str:
                          np.asarray(EUCLIDEAN.params, dtype=np.float64))
 
 
-def load_entry(path: Path) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
-    """(points, tets, seconds, trusted) of a cache entry, or None if there is none; ``trusted``
-    when the entry carries the checksum of a validated mesh and its arrays still match it. A
-    damaged entry is removed (one warning) and counts as none. A read refreshes the entry's
-    time (LRU)."""
+#: an entry holding a fresh mesh that failed validation carries the error under this key
+FAILED_KEY = "failed_validation"
+#: every entry names its own key (its file's stem): a file copied or renamed onto another
+#: request's name is found out
+KEY_KEY = "cache_key"
+
+
+def load_entry(path: Path) -> tuple[np.ndarray, np.ndarray, float, bool, str | None] | None:
+    """(points, tets, seconds, trusted, failed) of a cache entry, or None if there is none;
+    ``trusted`` when the entry carries the checksum of a validated mesh and its arrays still
+    match it; ``failed``: the validation error of the mesher's own output stored there (the
+    arrays must match the checksum stored with it), else None. A damaged entry is removed
+    (one warning) and counts as none. A read refreshes the entry's time (LRU)."""
     if not path.exists():
         return None
     try:
         with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
             pts, tets, sec = z["points"], z["tets"], float(z["seconds"])
             checksum = str(z[CHECKSUM_KEY]) if CHECKSUM_KEY in z.files else None
+            failed = str(z[FAILED_KEY]) if FAILED_KEY in z.files else None
+            key = str(z[KEY_KEY]) if KEY_KEY in z.files else path.stem
+        if key != path.stem:
+            raise ValueError(f"it holds the mesh of another request, {key}")
         if pts.ndim != 2 or pts.shape[1] != 3 or tets.ndim != 2 or tets.shape[1] != 4:
             raise ValueError(f"arrays of shape {pts.shape} and {tets.shape}")
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
@@ -205,7 +191,9 @@ def load_entry(path: Path) -> tuple[np.ndarray, np.ndarray, float, bool] | None:
         os.utime(path)
     trusted = (checksum is not None and pts.dtype == np.float64 and tets.dtype == np.int64
                and checksum == entry_checksum(pts, tets))
-    return pts, tets, sec, trusted
+    if failed is not None and not trusted:
+        failed = None  # a failure note on other arrays than the mesher's: validate them
+    return pts, tets, sec, trusted and failed is None, failed
 
 
 def drop(path: Path) -> None:
@@ -215,13 +203,18 @@ def drop(path: Path) -> None:
 
 
 def store_entry(path: Path, points: np.ndarray, tets: np.ndarray, seconds: float,
-                validated: bool = False) -> bool:
+                validated: bool = False, failed: str | None = None) -> bool:
     """Write a cache entry atomically (with the :func:`entry_checksum` when ``validated``: the
-    arrays are those of a validated :class:`.TetMesh`), remove orphaned temporary files and
+    arrays are those of a validated :class:`.TetMesh`; or ``failed``: the mesher's output, with
+    its checksum and the validation error it raised), remove orphaned temporary files and
     prune to the size limit; a cache that cannot be written is skipped with one warning.
     Returns success."""
     path = Path(path)
-    extra = {CHECKSUM_KEY: np.array(entry_checksum(points, tets))} if validated else {}
+    extra = {CHECKSUM_KEY: np.array(entry_checksum(points, tets))} \
+        if validated or failed is not None else {}
+    if failed is not None:
+        extra[FAILED_KEY] = np.array(failed)
+    extra[KEY_KEY] = np.array(path.stem)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_orphans(path.parent)
@@ -239,26 +232,42 @@ def _cached_mesh(path: Path, use_cache: bool, info: dict, seconds_key: str, mesh
                  validate) -> TetMesh:
     """The validated mesh of the entry at ``path``, or of ``mesh_fn(stats)`` (then stored
     there). ``validate(points, tets, trusted) -> TetMesh`` raises :class:`MeshError`; with
-    ``trusted`` (the entry's checksum matches) it may skip the manifold check. A mesh that
-    passes is stored with its checksum; a fresh one that fails is stored raw (its failure is
-    then found again at once) and the error propagates (see the module docstring)."""
+    ``trusted`` (the entry's checksum matches) it may skip the manifold check.
+
+    Only the mesher's own output can fail for the caller (who then remeshes with other
+    parameters): a fresh mesh that fails is stored with its error (:data:`FAILED_KEY`), so
+    the same request fails again at once, and the error propagates. A cached mesh that fails
+    (another domain's mesh, an edited entry) is the cache's fault: it is removed with one
+    warning and the domain is meshed again with the same parameters, so what a run computes
+    never depends on the cache's history."""
     if use_cache:
         hit = load_entry(path)
         if hit is not None:
-            pts, tets, sec, trusted = hit
-            info.update({"cached": True, "seconds": 0.0, seconds_key: sec})
-            mesh = validate(pts, tets, trusted=trusted)
-            if not trusted:  # an old or edited entry that passed: next time it is trusted
-                store_entry(path, mesh.points, mesh.tets, sec, validated=True)
-            return mesh
+            pts, tets, sec, trusted, failed = hit
+            if failed is not None:
+                info.update({"cached": True, "seconds": 0.0, seconds_key: sec})
+                raise MeshError(failed)
+            try:
+                mesh = validate(pts, tets, trusted=trusted)
+            except MeshError as exc:
+                drop(path)
+                warn(f"the cached mesh {path.name} does not fit this domain "
+                     f"({str(exc).splitlines()[0][:160]}); it was removed and the domain is "
+                     "meshed again")
+            else:
+                info.update({"cached": True, "seconds": 0.0, seconds_key: sec})
+                if not trusted:  # an old or edited entry that passed: next time it is trusted
+                    store_entry(path, mesh.points, mesh.tets, sec, validated=True)
+                return mesh
     st: dict = {}
     pts, tets = mesh_fn(st)
     info.update({"cached": False, "seconds": st["seconds"], seconds_key: st["seconds"]})
     try:
         mesh = validate(pts, tets, trusted=False)
-    except MeshError:
+    except MeshError as exc:
         if use_cache:
-            store_entry(path, pts, tets, st["seconds"])
+            store_entry(path, np.asarray(pts, np.float64), np.asarray(tets, np.int64),
+                        st["seconds"], failed=str(exc))
         raise
     if use_cache:
         store_entry(path, mesh.points, mesh.tets, st["seconds"], validated=mesh.validated)

@@ -26,8 +26,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mesh.domain import Domain
-from ..mesh.errors import count_of
+from ..mesh.errors import MesherTimeout, count_of
 from ..mesh.tetmesh import MeshError
+from ..progress import warn
 from . import domains as dm
 from .containers import check_margin
 from .repair import flip_flat_triangles
@@ -66,6 +67,12 @@ SKINNY_DEGREES = 5.0
 #: (0.1–1.4°) on every remeshed input measured (the text, the 8k model at preview, the 45k at
 #: default), so its first mesh was thrown away each time (8k at preview: 0.27 s + 0.68 s).
 SLIVER_DEGREES = 3.0
+#: nearly flat triangles (twice the area ≤ this × the bounding box's side², see
+#: :func:`..mesh.trisurf.flat_triangles`) are flipped away in the copy gmsh remeshes: the seam
+#: of a Blender Boolean union of two tori has 290 of them (areas down to 7e-11), on which
+#: gmsh's reparametrization in ``classifySurfaces`` never returned; flipped, the surface
+#: remeshes in 0.5 s. Only the remeshing's input changes (its result is checked as before).
+REMESH_NEAR_FLAT = 1e-8
 
 
 def skinny_fraction(V: np.ndarray, F: np.ndarray) -> float:
@@ -98,8 +105,11 @@ def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution, name: str,
     else:
         return V, F
     info["remesh_reason"] = why
+    Fr, near_flat = flip_flat_triangles(V, F, rounds=10, area=REMESH_NEAR_FLAT)
+    if near_flat:
+        info["near_flat_flipped"] = near_flat
     try:
-        V2, F2 = remesh_surface(V, F, size)
+        V2, F2 = remesh_surface(V, Fr, size)
         F2, _ = check_user_surface(V2, F2, name)
         v0, v2 = abs(enclosed_volume(V, F)), abs(enclosed_volume(V2, F2))
         if abs(v2 - v0) > REMESH_VOLUME_RTOL * v0:
@@ -109,6 +119,9 @@ def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution, name: str,
     except MeshError as exc:
         info["surface_remeshed"] = False
         info["remesh_skipped"] = str(exc).splitlines()[0][:160]
+        if isinstance(exc, MesherTimeout):
+            info["remesh_timed_out"] = True
+            warn(f"{exc}; the surface is meshed as it is")
         return V, F
     info.update(surface_remeshed=True, input_triangles=int(len(F)),
                 remeshed_triangles=int(len(F2)))
@@ -242,6 +255,16 @@ def _build(V, F, which, mesher, name, resolution, margin, use_cache, extra):
     return dm.complement_in_ball([(V, F)], margin=margin, **kw)
 
 
+def _fallback(V, F, which, name, resolution, margin, use_cache, extra,
+              before: str | None) -> Domain:
+    """The domain meshed by fTetWild after gmsh (``before``: why gmsh was left, if it was
+    stopped); fTetWild stopped too: one :class:`MeshError` naming both and what to try."""
+    try:
+        return _build(V, F, which, "tetwild", name, resolution, margin, use_cache, extra)
+    except MesherTimeout as exc:
+        raise dm.gave_up(exc, before) from exc
+
+
 def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
                    resolution: str | dict | None = None, margin: float = 0.25,
                    mesher: str | None = "auto", name: str = "surface", use_cache: bool = True,
@@ -295,12 +318,19 @@ def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
             reason = f"{reason}; {note}" if note else reason
     except Slivers as exc:
         reason = f"{exc}: fTetWild"
-        d = _build(V, F, which, "tetwild", name, resolution, margin, use_cache, extra)
+        d = _fallback(V, F, which, name, resolution, margin, use_cache, extra, None)
+    except MesherTimeout as exc:
+        if first != "gmsh" or mesher == "gmsh":
+            raise dm.gave_up(exc) from exc
+        reason = dm.next_mesher(exc, "fTetWild")
+        d = _fallback(V, F, which, name, resolution, margin, use_cache, extra, reason)
     except MeshError as exc:
         if first != "gmsh" or mesher == "gmsh":
             raise
         reason = f"gmsh failed ({str(exc).splitlines()[0][:160]}); fTetWild fallback"
-        d = _build(V, F, which, "tetwild", name, resolution, margin, use_cache, extra)
+        d = _fallback(V, F, which, name, resolution, margin, use_cache, extra, None)
+    if notes.get("remesh_timed_out"):
+        reason = f"{reason} (surface not remeshed: {notes['remesh_skipped']})"
     d.info.update(notes)
     d.info["mesher"] = d.info.get("mesher", first)
     d.info["mesher_reason"] = reason
