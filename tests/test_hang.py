@@ -213,7 +213,7 @@ def test_a_vertex_that_is_not_finite_is_named(tmp_path, capsys):
     bad = tmp_path / "inf.obj"
     bad.write_text("\n".join(text) + "\n")
     err = _one_line_error(capsys, "mesh", str(bad), "--out", str(tmp_path / "m.npz"))
-    assert "vertex 3 has a coordinate that is not a finite number" in err
+    assert "1 vertex has a coordinate that is not a finite number (the first: vertex 3" in err
 
 
 @needs_tetwild

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import MeshError
+from .errors import MeshError, count_of
 
 #: the largest input file of each kind (bytes): a 10M-triangle binary STL is 0.5 GB
 MAX_BYTES = {"mesh": 8 * 2**30, "surface": 2 * 2**30, "curve": 256 * 2**20}
@@ -57,7 +57,7 @@ def check_finite(path: str | Path, points: np.ndarray, what: str = "vertex") -> 
     P = np.asarray(points, dtype=np.float64).reshape(len(points), -1)
     bad = ~np.isfinite(P).all(axis=1)
     if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise MeshError(f"{path}: {what} {i + 1} has a coordinate that is not a finite number "
-                        f"({P[i].tolist()}; {int(bad.sum())} such {what}s in all); every "
-                        "coordinate must be finite")
+        i, n = int(np.flatnonzero(bad)[0]), int(bad.sum())
+        raise MeshError(f"{path}: {count_of(n, f'{what} has', f'{what}s have')} a coordinate "
+                        f"that is not a finite number (the first: {what} {i + 1}, "
+                        f"{P[i].tolist()}); every coordinate must be finite")
