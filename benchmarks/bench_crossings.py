@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=3)
     a = p.parse_args(argv)
 
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     print(f"{'case':<30}{'tets':>8} {'raw s':>7} {'resolve s':>10} {'ratio':>6} "
           f"{'factor solves s':>16}  regions  chi raw -> resolved  smooth s  "

@@ -76,7 +76,7 @@ def level_sets(ns: tuple[int, ...]) -> None:
 
 
 def membranes(cases: list[tuple[str, str]]) -> None:
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     print("\nflat membranes (exact H = 0): area-weighted mean |H| [q50 q90 q99]")
     for name, res in cases:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from flatbundle.core.app.pipeline import Pipeline
-from flatbundle.core.app.sources import open_source
+from flatbundle.core.app.source_spec import open_source
 from flatbundle.core.app.sweep import phase_sweep, plot_sweep
 from flatbundle.core.manifolds.catalog import glued_domain
 

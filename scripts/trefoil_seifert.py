@@ -365,7 +365,7 @@ def cocycle_object(preset: str, resolution: str, flips: list[str]) -> bpy.types.
     """The interior triangles where the class's cocycle ω is −1 (phase ½), as a violet mesh
     object (the same cached mesh and Z2 basis as the add-on's compute)."""
     from flatbundle.core.app.cocycle import cocycle_surface
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     pipe = open_source(preset, resolution).pipeline()
     h = pipe.resolve(flip=flips) if flips else pipe.default_class

@@ -135,22 +135,27 @@ def test_study_summary_and_files(tmp_path):
 
 
 def test_job_spec_adaptive_needs_a_link_preset_and_keys_by_class():
-    from flatbundle.core.app.server import source_key
-    from flatbundle.core.app.sources import UsageError, source_from_spec
+    from flatbundle.core.app.source_spec import SourceSpec
+    from flatbundle.core.app.sources import UsageError
 
     with pytest.raises(UsageError, match="knot or link preset"):
-        source_from_spec({"source": {"kind": "mesh", "path": "x.npz"}, "resolution": "adaptive"})
+        SourceSpec.from_json({"source": {"kind": "mesh", "path": "x.npz"},
+                              "resolution": "adaptive"})
     spec = {"source": {"kind": "preset", "name": "hopf-link"}, "resolution": "adaptive",
             "holonomy": [1, 0], "order": 1, "k": 4, "eigen": 0}
-    assert source_key(spec) != source_key({**spec, "holonomy": [0, 1]})
-    assert source_key(spec) == source_key(dict(spec))
+
+    def key(s: dict) -> tuple:
+        return SourceSpec.from_json(s).key()
+
+    assert key(spec) != key({**spec, "holonomy": [0, 1]})
+    assert key(spec) == key(dict(spec))
 
 
 @needs_gmsh
 def test_two_flip_class_is_close_to_the_product_of_the_one_flip_classes():
     """Hopf link: f_{A+B} ≈ f_A · f_B (a section of L_A ⊗ L_B = L_{A+B}), so its zero set is
     near Σ_A ∪ Σ_B, singular where they cross; single classes have no product."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
     from flatbundle.core.app.study import product_correlation
 
     pipe = open_source("hopf-link", "coarse").pipeline()

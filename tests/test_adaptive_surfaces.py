@@ -6,7 +6,7 @@ import pytest
 
 from flatbundle.core.app.adaptive import TOPOLOGY_KEYS, adaptive_source, sigma_size
 from flatbundle.core.app.cli import main
-from flatbundle.core.app.sources import open_source
+from flatbundle.core.app.source_spec import open_source
 from flatbundle.core.meshing.gmsh_bridge import gmsh_available
 
 pytestmark = pytest.mark.skipif(not gmsh_available(), reason="gmsh does not load here")
@@ -149,7 +149,11 @@ def test_adaptive_surface_errors(capsys, tmp_path, monkeypatch):
 def test_job_spec_adaptive_surface(tmp_path):
     """The Blender job's surface (an .npz of the mesh object) meshes adaptively like a file;
     a curve object does not (one-line error)."""
-    from flatbundle.core.app.sources import UsageError, source_from_spec
+    from flatbundle.core.app.source_spec import SourceSpec
+    from flatbundle.core.app.sources import UsageError
+
+    def source_from_spec(spec: dict):
+        return SourceSpec.from_json(spec).open()
     from flatbundle.core.mesh.surface_files import read_surface_file
 
     V, F = read_surface_file(TORUS)

@@ -1306,7 +1306,7 @@ def test_cocycle_option_adds_one_marked_object_and_a_rerun_replaces_it(blender, 
     """"Cocycle": one more output object, the triangles where the class's Z2 cochain is −1
     (as many as the cochain's support), with its own material, marked as the add-on's; a
     rerun replaces it; undo removes the run in one step."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
     from flatbundle.flatbundle_addon.output import RUN_KEY, find_output
 
     bpy = blender

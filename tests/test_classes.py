@@ -10,7 +10,7 @@ import pytest
 
 from flatbundle.core.app.cli import main
 from flatbundle.core.app.job import run_job
-from flatbundle.core.app.sources import open_source
+from flatbundle.core.app.source_spec import open_source
 
 MULTI = ["hopf-link", "borromean-rings", "torus3", "hantzsche-wendt"]
 

@@ -269,8 +269,7 @@ def _no_work(monkeypatch) -> None:
     def opened(*_a, **_k):
         raise AssertionError("the source was opened: work began before the check")
 
-    monkeypatch.setattr("flatbundle.core.app.sources.open_source", opened)
-    monkeypatch.setattr("flatbundle.core.app.cli.open_source", opened)
+    monkeypatch.setattr("flatbundle.core.app.source_spec.SourceSpec.open", opened)
 
 
 def test_run_out_with_a_folder_in_the_way_fails_before_any_work(files, capsys, monkeypatch):
@@ -354,7 +353,7 @@ def test_verbose_adds_the_developer_detail(capsys, monkeypatch):
         raise MeshError("the surface of 'K' intersects itself near [0, 0, 0]",
                         detail="triangles 3 and 17")
 
-    monkeypatch.setattr(cli, "open_source", broken)
+    monkeypatch.setattr(cli, "_open", broken)
     assert main(["info", "K"]) == 2
     err = capsys.readouterr().err
     assert "intersects itself" in err and "triangles" not in err
@@ -383,7 +382,7 @@ def test_surface_cocycle_out(capsys, tmp_path):
     """``surface --cocycle-out``: the triangles where the class's cochain is nonzero (paper
     Fig. 5's dual one-form), written as a surface: as many triangles as the cochain's support;
     T³'s class dual to x is a closed surface (χ = 0, no boundary), the unknot's in T³ a disc."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
     from flatbundle.core.mesh.surface_io import read_surface
 
     ply = tmp_path / "cocycle.ply"

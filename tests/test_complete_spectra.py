@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
 
-from flatbundle.core.app.sources import open_source
+from flatbundle.core.app.source_spec import open_source
 from flatbundle.core.manifolds.catalog import glued_manifold
 from flatbundle.core.stages.spectrum import CLUSTER_RTOL, SpectralProblem, compute_spectrum
 

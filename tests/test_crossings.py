@@ -168,7 +168,7 @@ def _key(top):
 
 @pytest.fixture(scope="module")
 def borromean():
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     return {level: open_source("borromean-rings", level).pipeline()
             for level in ("coarse", "preview")}
@@ -212,7 +212,7 @@ def test_the_whitehead_clasp_is_resolved_to_a_genus_one_seifert_surface():
     folds onto itself at the clasp (raw χ −4 at coarse, −7, −9, −9 finer). Resolved: the
     genus-1 Seifert surface of B in the complement of A (χ −1, one boundary loop, orientable),
     the same on every level of the study."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     pipe = open_source("whitehead-link", "coarse").pipeline()
     h = pipe.resolve(flip=["B"])

@@ -19,9 +19,15 @@ import pytest
 
 import flatbundle
 from flatbundle.core.app.job import run_job
-from flatbundle.core.app.server import SourceCache, serve, source_key
+from flatbundle.core.app.server import SourceCache, serve
+from flatbundle.core.app.source_spec import SourceSpec
 
 FIXTURES = Path(__file__).parent / "fixtures"
+
+
+def source_key(spec: dict) -> tuple:
+    return SourceSpec.from_json(spec).key()
+
 UNKNOT = {"source": {"kind": "preset", "name": "unknot"}, "resolution": "coarse", "k": 4}
 #: keys that depend on the process and its cache, not on the result
 VOLATILE = ("seconds", "reused", "timings")

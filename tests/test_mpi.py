@@ -45,7 +45,7 @@ def mpi_json(n: int, *args: str) -> dict:
 
 
 def serial(mesh: str, order: int, k: int, holonomy=None, phases=None):
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     pipe = open_source(mesh).pipeline(solver="auto")
     if phases is not None:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from flatbundle.core.app.pipeline import Pipeline
-from flatbundle.core.app.sources import open_source
+from flatbundle.core.app.source_spec import open_source
 from flatbundle.core.manifolds.catalog import glued_domain
 from flatbundle.core.mesh.locate import locate_points
 from flatbundle.core.mesh.structured import box_mesh

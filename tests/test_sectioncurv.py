@@ -97,7 +97,7 @@ def test_level_set_curvature_converges(order, fn, exact):
 def test_plane_in_the_3torus_is_flat():
     """The zero set of the lowest eigenfunction flipping around x in T³ is a plane x = c:
     both estimates give H = 0 (the tangential form up to the eigensolver tolerance), P1 and P2."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     pipe = open_source("torus3", "coarse").pipeline()
     for order in (1, 2):
@@ -126,7 +126,7 @@ def test_unknot_membrane_in_the_3torus_is_flat(preset):
     """Paper Fig. 10: the membrane of the unknot tube (R 0.25) in T³ is flat (exact H = 0). Both
     estimates stay below 4 % of the tube circle's curvature 1/R = 4 (the old vertex cotan value
     on the gmsh membrane was 0.34)."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     pipe = open_source(preset, "coarse").pipeline()
     k = surface_curvature(pipe.surface(pipe.default_class, 1, 2, 0))

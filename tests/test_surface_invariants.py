@@ -138,7 +138,7 @@ def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
 @pytest.fixture(scope="module")
 def boundaries() -> dict:
     """Per input: (the boundary triangles of its tet mesh, its size, glued?)."""
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     out = {}
     for name, (arg, extra) in INPUTS.items():

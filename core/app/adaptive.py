@@ -50,6 +50,7 @@ from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
 from ..stages.zeroset import TOPOLOGY_KEYS
 from .pipeline import Pipeline, check_crossings
+from .query import Query
 from .sources import Source, UsageError
 
 #: the first round's uniform level
@@ -310,9 +311,8 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
     compared and refined towards (``Pipeline.crossings``). ``surface``: (V, F) of a surface
     named ``arg`` (the Blender job's mesh object) instead of a file or a preset."""
     mesh_at, preset = _remesher(arg, mesher, tube_radius, domain, margin, surface)
-    order = int(order or (preset.order if preset else 1))
-    eigen = int((preset.eigen_index if preset else 0) if eigen is None else eigen)
-    k = max(int(k or (preset.k if preset else 10)), eigen + 1)
+    q = Query(order=order, k=k, eigen=eigen).settle(preset)
+    order, k, eigen = q.order, q.k, q.eigen
     rows: list[dict] = []
     field = None
     h_far = h_near = float("nan")
@@ -366,15 +366,3 @@ def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str]
     info = {**d.info, "adaptive": rep}
     return SolvedSource(Domain(**{**d.__dict__, "info": info}), src.preset, solved=pipe)
 
-
-def open_adaptive(args: Any, arg: str, holonomy: list[int] | None,
-                  flip: list[str] | None) -> SolvedSource:
-    """:func:`adaptive_source` for a CLI command's arguments (``holonomy``/``flip`` parsed)."""
-    if getattr(args, "phases", None) is not None or getattr(args, "roots", None) is not None:
-        raise UsageError("--resolution adaptive refines near the zero surface of a real class "
-                         "(--flip / --holonomy), not of a --phases / --roots character")
-    return adaptive_source(arg, holonomy, flip, getattr(args, "order", None),
-                           getattr(args, "k", None), getattr(args, "eigen", None),
-                           solver=getattr(args, "solver", "auto"), mesher=args.mesher,
-                           tube_radius=args.tube_radius, domain=args.domain,
-                           margin=args.margin, crossings=getattr(args, "crossings", "resolve"))

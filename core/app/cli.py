@@ -19,8 +19,10 @@ from typing import Any
 from ..mesh.tetmesh import MeshError
 from ..progress import Cancelled
 from .mpi_ranks import error_line, on_ranks
-from .report import emit, spectrum_report, topology_summary
-from .sources import UsageError, open_source
+from .query import Query
+from .report import emit, spectrum_report, surface_report, topology_summary
+from .source_spec import SourceSpec
+from .sources import UsageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -98,14 +100,29 @@ def _finite(text: str) -> float:
     return x
 
 
-def _open(args: argparse.Namespace, arg: str) -> Any:
-    if args.resolution == "adaptive":  # refined near the class's zero surface (.adaptive)
-        from .adaptive import open_adaptive
+def _query(args: argparse.Namespace) -> Query:
+    """The command's :class:`.query.Query`: its class flags, ``--order``, ``--k``, ``--eigen``
+    and ``--crossings`` (those it has)."""
+    return Query(holonomy=_ints(getattr(args, "holonomy", None), "--holonomy"),
+                 flip=_names(getattr(args, "flip", None)), order=getattr(args, "order", None),
+                 k=getattr(args, "k", None), eigen=getattr(args, "eigen", None),
+                 crossings=getattr(args, "crossings", "resolve"))
 
-        return open_adaptive(args, arg, _ints(getattr(args, "holonomy", None), "--holonomy"),
-                             _names(getattr(args, "flip", None)))
-    return open_source(arg, args.resolution, domain=args.domain, margin=args.margin,
-                       mesher=args.mesher, tube_radius=args.tube_radius)
+
+def _source(args: argparse.Namespace, arg: str) -> SourceSpec:
+    """The command's :class:`.source_spec.SourceSpec` (``--resolution adaptive`` keeps the
+    command's query: the mesh is refined near its class's zero surface)."""
+    if args.resolution == "adaptive" and (getattr(args, "phases", None) is not None
+                                          or getattr(args, "roots", None) is not None):
+        raise UsageError("--resolution adaptive refines near the zero surface of a real class "
+                         "(--flip / --holonomy), not of a --phases / --roots character")
+    return SourceSpec.from_args(arg, args.resolution, domain=args.domain, margin=args.margin,
+                                mesher=args.mesher, tube_radius=args.tube_radius,
+                                query=_query(args))
+
+
+def _open(args: argparse.Namespace, arg: str) -> Any:
+    return _source(args, arg).open(solver=getattr(args, "solver", "auto"))
 
 
 def _mesher_keys(src: Any) -> dict:
@@ -179,7 +196,6 @@ def cmd_spectrum(args: argparse.Namespace) -> dict:
 
 def cmd_surface(args: argparse.Namespace) -> dict:
     from ..mesh.surface_io import write_surface
-    from ..stages.curvature import surface_curvature
 
     _check_out(args.out, (".ply", ".obj"))
     _check_out(args.cocycle_out, (".ply", ".obj"), "--cocycle-out")
@@ -202,13 +218,11 @@ def cmd_surface(args: argparse.Namespace) -> dict:
                                "phi": float(args.phi), "harmonic_energy": hc.energy,
                                "harmonic_residual": hc.residual, **_class_keys(pipe, h)}
     else:
-        h = _class(args, pipe)
-        k = max(args.k, args.eigen + 1)
-        surf = pipe.surface(h, args.order, k, args.eigen)
-        out = {**spectrum_report(pipe.spectrum(h, args.order, k), args.eigen),
+        h, q = _class(args, pipe), _query(args)
+        surf = pipe.surface(h, q.order, q.k, q.eigen)
+        out = {**spectrum_report(pipe.spectrum(h, q.order, q.k), q.eigen),
                **_class_keys(pipe, h)}
-    out.update(surf.topology())
-    out.update(surface_curvature(surf), **src.domain.info.get("adaptive", {}))
+    out.update(surface_report(surf), **src.domain.info.get("adaptive", {}))
     if args.out:
         out["file"] = str(write_surface(args.out, surf))
     if args.cocycle_out:
@@ -223,11 +237,10 @@ def _character_surface(args: argparse.Namespace, pipe: Any) -> dict:
     """``surface --phases/--roots``: nodal curves of a complex section (the zero surface where
     the character is real, e.g. phase ½)."""
     from ..mesh.surface_io import write_curves, write_surface
-    from ..stages.curvature import surface_curvature
 
     free, roots = _character_args(args)
-    res = pipe.character_section(free, roots, args.order, max(args.k, args.eigen + 1),
-                                 args.eigen)
+    q = _query(args)
+    res = pipe.character_section(free, roots, q.order, q.k, q.eigen)
     out: dict[str, Any] = {**spectrum_report(res.spectrum, args.eigen),
                            **_character_keys(pipe, free, roots),
                            "multiplicity": res.multiplicity, "degenerate": res.degenerate}
@@ -235,8 +248,7 @@ def _character_surface(args: argparse.Namespace, pipe: Any) -> dict:
         out["note"] = res.note()
     if res.surface is not None:
         out["section"] = "real"
-        out.update(res.surface.topology())
-        out.update(surface_curvature(res.surface))
+        out.update(surface_report(res.surface))
         if args.out:
             out["file"] = str(write_surface(args.out, res.surface))
         return out

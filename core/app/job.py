@@ -52,11 +52,18 @@ import numpy as np
 
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
-from ..stages.curvature import surface_curvature
 from ..stages.surftopo import mismatched_edges
 from .pipeline import CROSSINGS, Pipeline
-from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summary
-from .sources import Source, UsageError, source_from_spec
+from .report import (
+    atomic_path,
+    dumps,
+    jsonable,
+    spectrum_report,
+    surface_report,
+    topology_summary,
+)
+from .source_spec import SourceSpec
+from .sources import Source, UsageError
 
 
 class JobError(ValueError):
@@ -201,11 +208,11 @@ def check_spec(spec) -> dict:
     return spec
 
 
-def open_pipeline(spec: dict, progress: Progress, cancel: CancelCheck
+def open_pipeline(source: SourceSpec, progress: Progress, cancel: CancelCheck
                   ) -> tuple[Source, Pipeline]:
-    """The spec's source (meshed or loaded) and a fresh Pipeline on it."""
+    """The source (meshed or loaded) and a fresh Pipeline on it."""
     progress("meshing", 0.0)
-    src = source_from_spec(spec)
+    src = source.open()
     progress("topology", 0.0)
     return src, src.pipeline(progress=progress, cancel=cancel)
 
@@ -241,7 +248,7 @@ def run_job(spec: dict, progress: Progress | None = None,
     action = check_spec(spec).get("action", "compute")
     try:
         if sources is None:
-            (src, pipe), reused = open_pipeline(spec, prog, cancel), False
+            (src, pipe), reused = open_pipeline(SourceSpec.from_json(spec), prog, cancel), False
         else:
             src, pipe, reused = sources.open(spec, prog, cancel)
         before = dict(pipe.timings)
@@ -278,7 +285,7 @@ def run_job(spec: dict, progress: Progress | None = None,
                 if key in gap:
                     summary[key] = gap[key]
             surf = result.surface
-            summary["surface"] = jsonable({**surf.topology(), **surface_curvature(surf)})
+            summary["surface"] = jsonable(surface_report(surf))
             arrays.update(zero_surface_arrays(surf))
             if spec.get("cocycle"):
                 from .cocycle import cocycle_surface
@@ -297,7 +304,7 @@ def run_job(spec: dict, progress: Progress | None = None,
                 except (CutError, ValueError) as exc:
                     summary.setdefault("notes", []).append(_sentence(str(exc)))
                 else:
-                    summary["cut"] = jsonable({**cut.topology(), **surface_curvature(cut)})
+                    summary["cut"] = jsonable(surface_report(cut))
                     arrays["cut_vertices"] = np.asarray(cut.vertices, dtype=np.float64)
                     arrays["cut_triangles"] = np.asarray(cut.triangles, dtype=np.int64)
     except (JobError, Cancelled):
@@ -331,7 +338,7 @@ def _character_compute(pipe: Pipeline, spec: dict, arrays: dict[str, np.ndarray]
     if res.surface is not None:
         surf = res.surface
         out["section"] = "real"
-        out["surface"] = jsonable({**surf.topology(), **surface_curvature(surf)})
+        out["surface"] = jsonable(surface_report(surf))
         arrays.update(zero_surface_arrays(surf))
         return out
     out["section"] = "complex"

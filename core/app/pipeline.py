@@ -27,6 +27,7 @@ from ..mesh.tetmesh import MeshError, TetMesh
 from ..progress import CancelCheck, Cancelled, Progress, never_cancel, no_progress
 from ..stages.bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2_phase
 from ..stages.naming import ClassBasis, NamingError
+from .query import settled_k
 from .results import CharacterSection, PipelineResult, flipped_loops
 
 __all__ = ["CROSSINGS", "CharacterSection", "Pipeline", "PipelineResult", "check_crossings",
@@ -322,8 +323,9 @@ class Pipeline:
         ckey = (*self._character_key(free, torsion), int(order))
         kmax = self._check_eigen(self._problem(ckey, self.character_bundle(free, torsion),
                                                int(order)), eigen, order)
+        # one eigenvalue past λ_eigen (if the mesh has it), to count λ_eigen's multiplicity
         spec = self.character_spectrum(free, torsion, order,
-                                       max(int(k), min(int(eigen) + 2, kmax)))
+                                       settled_k(k, eigen, beyond=1, kmax=kmax))
         b = self.character_bundle(free, torsion)
         lam = spec.eigenvalues
         if b.trivial and lam[eigen] < 1e-8 * max(1.0, abs(float(lam[-1]))):
@@ -355,7 +357,7 @@ class Pipeline:
         mode = check_crossings(self.crossings if crossings is None else crossings)
         self._check_eigen(self._problem((h, int(order)), self.bundle(h), int(order)), eigen,
                           order)
-        spec = self.spectrum(h, order, max(int(k), int(eigen) + 1))
+        spec = self.spectrum(h, order, settled_k(k, eigen))
         b = self.bundle(h)
         if b.trivial and spec.eigenvalues[eigen] < 1e-8 * max(
                 1.0, abs(float(spec.eigenvalues[-1]))):
@@ -442,7 +444,7 @@ class Pipeline:
         h = self.resolve(holonomy, flip)
         self._check_eigen(self._problem((h, int(order)), self.bundle(h), int(order)), eigen,
                           order)
-        k = max(int(k), int(eigen) + 1)
+        k = settled_k(k, eigen)
         spec = self.spectrum(h, order, k)
         surf = self.surface(h, order, k, eigen) if with_surface else None
         self.progress("done", 1.0)

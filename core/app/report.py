@@ -16,7 +16,8 @@ import numpy as np
 from ..atomic import atomic_path
 from ..mesh.tetmesh import TetMesh
 
-__all__ = ["atomic_path", "dumps", "jsonable", "spectrum_report", "topology_summary"]
+__all__ = ["atomic_path", "dumps", "jsonable", "spectrum_report", "surface_report",
+           "topology_summary"]
 
 
 def jsonable(x: Any) -> Any:
@@ -67,6 +68,16 @@ def topology_summary(mesh: TetMesh, topo: Any, basis: Any = None) -> dict:
     if basis is not None:
         out.update(basis.summary())
     return out
+
+
+def surface_report(surf: Any) -> dict:
+    """The surface keys of every report (``surface --json``, ``run``'s report.json, the job's
+    ``"surface"`` and ``"cut"``): the surface's topology (``surf.topology()``: χ, boundary
+    loops, components, orientability, areas, …) then its curvature
+    (:func:`..stages.curvature.surface_curvature`)."""
+    from ..stages.curvature import surface_curvature
+
+    return {**surf.topology(), **surface_curvature(surf)}
 
 
 #: eigenvalues closer than this (relative) are "nearly equal": the discretization may mix or

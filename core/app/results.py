@@ -66,8 +66,7 @@ class PipelineResult:
         return self.basis.name_of(self.holonomy)
 
     def report(self) -> dict:
-        from ..stages.curvature import surface_curvature
-        from .report import spectrum_report, topology_summary
+        from .report import spectrum_report, surface_report, topology_summary
 
         rep = {"mesh": self.mesh.summary(),
                "topology": topology_summary(self.mesh, self.topology, self.basis),
@@ -76,7 +75,7 @@ class PipelineResult:
                **spectrum_report(self.spectrum, self.eigen),
                "timings": {k: round(v, 4) for k, v in self.timings.items()}}
         if self.surface is not None:
-            rep["surface"] = {**self.surface.topology(), **surface_curvature(self.surface)}
+            rep["surface"] = surface_report(self.surface)
         return rep
 
 

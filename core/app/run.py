@@ -32,27 +32,20 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
     """Run ``name`` end to end and write its outputs into ``out``; returns the report.
     ``write=False``: compute only (a non-root MPI rank of ``--solver slepc``)."""
     from ..mesh.surface_io import write_surface
-    from .sources import open_source
+    from .query import Query
+    from .source_spec import SourceSpec
 
     t0 = time.perf_counter()
     if progress:
         progress("mesh", 0.0)
-    if resolution == "adaptive":  # refined near the zero surface of the class (.adaptive)
-        from .adaptive import adaptive_source
-
-        src = adaptive_source(name, holonomy, flip, order, k, eigen, solver=solver,
-                              mesher=mesher, tube_radius=tube_radius, domain=domain,
-                              margin=margin, progress=progress, crossings=crossings)
-    else:
-        src = open_source(name, resolution, domain=domain, margin=margin, mesher=mesher,
-                          tube_radius=tube_radius)
+    query = Query(holonomy, flip, order, k, eigen, crossings)
+    src = SourceSpec.from_args(name, resolution, domain, margin, mesher, tube_radius,
+                               query).open(progress, solver)
     t_mesh = time.perf_counter() - t0
     preset = src.preset
-    order = order or (preset.order if preset else 1)
-    k = k or (preset.k if preset else 10)
-    eigen = (preset.eigen_index if preset else 0) if eigen is None else eigen
+    q = query.settle(preset)
     pipe = src.pipeline(progress=progress, solver=solver, crossings=crossings)
-    result = pipe.run(holonomy, order, max(k, eigen + 1), eigen, flip=flip)
+    result = pipe.run(q.holonomy_list, q.order, q.k, q.eigen, flip=q.flip_list)
     rep = result.report()
     out = Path(out)
     files = {key: out / name for key, name in OUTPUT_FILES.items()}

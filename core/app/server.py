@@ -18,7 +18,6 @@ system, also while fTetWild holds the GIL; on Linux the kernel at once).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -29,11 +28,10 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import TextIO
 
-import numpy as np
-
 from ..progress import CancelCheck, Progress
 from .job import _emit, open_pipeline, run_and_write
 from .pipeline import Pipeline
+from .source_spec import SourceSpec
 from .sources import Source
 from .watchdog import remove_runner_folder, start_watchdog
 
@@ -44,56 +42,6 @@ _REQUEST_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 #: this process's watchdog (:mod:`.watchdog`), kept referenced for the process's life
 _WATCHDOG: list = []
-
-
-def _stamp(path: Path) -> tuple[int, int] | None:
-    """(mtime in ns, size) of a file, or None if it does not exist."""
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return st.st_mtime_ns, st.st_size
-
-
-def _surface_hash(path: str, keys: tuple[str, str] = ("vertices", "triangles")) -> str:
-    """Hash of a surface (or curves) file's arrays (not its bytes: an .npz records its write
-    time); the first key holds coordinates, the second integers."""
-    h = hashlib.sha256()
-    with np.load(path) as data:
-        for key in keys:
-            a = np.ascontiguousarray(data[key], dtype=np.float64 if key == keys[0]
-                                     else np.int64)
-            h.update(f"{key}{a.shape}".encode())
-            h.update(a.tobytes())
-    return h.hexdigest()
-
-
-def source_key(spec: dict) -> tuple:
-    """What identifies the domain a spec meshes: the preset (name and file stamp), the surface
-    (content hash, name, domain) or the mesh file (path and stamp), with the resolution where
-    it matters. Equal keys mean the same mesh, so its Pipeline can be reused."""
-    from .presets import PRESET_DIR
-
-    source = spec.get("source") or {}
-    kind = source.get("kind")
-    resolution = json.dumps(spec.get("resolution"), sort_keys=True)
-    if spec.get("resolution") == "adaptive":  # the mesh depends on the class and the solve
-        resolution += json.dumps([spec.get(k) for k in ("holonomy", "order", "k", "eigen")])
-    if kind == "preset":
-        name = str(source.get("name"))
-        path = Path(name) if name.endswith(".toml") else PRESET_DIR / f"{name}.toml"
-        return ("preset", name, _stamp(path), resolution)
-    if kind == "surface":
-        return ("surface", _surface_hash(source["path"]), str(source.get("name") or "surface"),
-                spec.get("domain", "box"), resolution)
-    if kind == "curves":
-        return ("curves", _surface_hash(source["path"], ("points", "counts")),
-                str(source.get("name")), json.dumps(source.get("names")),
-                float(source.get("tube_radius") or 0), spec.get("domain", "box"), resolution)
-    if kind == "mesh":
-        path = Path(source["path"]).resolve()
-        return ("mesh", str(path), _stamp(path))
-    return ("unknown", repr(kind))
 
 
 class SourceCache:
@@ -109,8 +57,10 @@ class SourceCache:
     def open(self, spec: dict, progress: Progress, cancel: CancelCheck
              ) -> tuple[Source, Pipeline, bool]:
         """(source, pipeline, reused) for the spec; a reused pipeline reports to this job's
-        ``progress``/``cancel``. Raises what opening the source raises (nothing is cached)."""
-        key = source_key(spec)
+        ``progress``/``cancel``. Sources are told apart by :meth:`.source_spec.SourceSpec.key`.
+        Raises what opening the source raises (nothing is cached)."""
+        source = SourceSpec.from_json(spec)
+        key = source.key()
         if key in self._entries:
             self._entries.move_to_end(key)
             src, pipe = self._entries[key]
@@ -118,7 +68,7 @@ class SourceCache:
             return src, pipe, True
         while len(self._entries) >= self.size:  # free memory before meshing the new one
             self._entries.popitem(last=False)
-        src, pipe = open_pipeline(spec, progress, cancel)
+        src, pipe = open_pipeline(source, progress, cancel)
         self._entries[key] = (src, pipe)
         return src, pipe, False
 

@@ -1,8 +1,9 @@
 """Where a domain comes from: a preset, a glued closed manifold, a mesh file or a surface.
 
-Every entry point (CLI, ``run``, the Blender child job, Python) turns its input into one
-:class:`Source` — a :class:`..mesh.domain.Domain` (mesh + named loops + component names) and,
-for presets, the preset with its own class — and hands it to one :class:`.pipeline.Pipeline`.
+Every entry point (CLI, ``run``, the Blender child job, Python) describes its input as one
+:class:`.source_spec.SourceSpec`, whose ``open()`` calls one builder here per kind; each gives
+a :class:`Source` — a :class:`..mesh.domain.Domain` (mesh + named loops + component names) and,
+for presets, the preset with its own class — for one :class:`.pipeline.Pipeline`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 from ..mesh.domain import Domain
-from ..mesh.tetmesh import MeshError
 from .pipeline import Pipeline
 
 DOMAINS = ("solid", "box", "ball")
@@ -69,71 +69,27 @@ def open_mesh(path: str | Path) -> Source:
     return Source(replace(Domain.of_mesh(mesh), loops=loops, component_names=names), flip=flip)
 
 
-def _glued_names() -> list[str]:
+def glued_names() -> list[str]:
     from ..manifolds.catalog import list_glued
 
     return list(list_glued())
 
 
-def _preset_names() -> list[str]:
+def preset_names() -> list[str]:
     from .presets import list_presets
 
     return [p.name for p in list_presets()]
 
 
 def known_names() -> list[str]:
-    return sorted(set(_glued_names()) | set(_preset_names()))
-
-
-def open_source(arg: str, resolution: str | None = None, domain: str | None = None,
-                margin: float | None = None, mesher: str | None = None,
-                tube_radius: float | None = None) -> Source:
-    """A mesh file path, a surface file (``.obj .stl .ply .off``: the solid it bounds, or its
-    complement in a box or a ball, by ``domain``; ``margin`` and ``mesher`` as for
-    :func:`..meshing.user_surfaces.surface_domain`), a preset name or a glued closed manifold
-    name (presets first: a preset of a glued manifold names its loops and class). A polyline
-    file (``.txt .xyz``) is a knot or link: the complement of its tubes (``tube_radius``) in a
-    box (``domain``, default) or a ball."""
-    from ..mesh.surface_files import CURVE_SUFFIXES, SURFACE_SUFFIXES
-
-    path = Path(arg)
-    if path.suffix.lower() in CURVE_SUFFIXES:
-        if not path.exists():
-            raise MeshError(f"curve file not found: {arg}")
-        return open_curves(path, resolution, domain or "box", margin, mesher, tube_radius)
-    if tube_radius is not None:
-        raise UsageError(f"--tube-radius applies to curve files ({', '.join(CURVE_SUFFIXES)}), "
-                         f"not to {arg!r}")
-    if path.suffix.lower() in SURFACE_SUFFIXES:
-        if not path.exists():
-            raise MeshError(f"surface file not found: {arg}")
-        return open_surface(path, resolution, domain or "solid", margin, mesher)
-    if domain is not None or margin is not None or mesher is not None:
-        raise UsageError("--domain, --margin and --mesher apply to surface and curve files "
-                         f"({', '.join(SURFACE_SUFFIXES + CURVE_SUFFIXES)}), not to {arg!r}")
-    if not path.suffix and arg in _preset_names():  # a name without a suffix: a name first
-        from .presets import build_preset_domain, load_preset
-
-        preset = load_preset(arg)
-        return Source(build_preset_domain(preset, resolution=resolution), preset)
-    if not path.suffix and arg in _glued_names():
-        from ..manifolds.catalog import glued_domain
-
-        return Source(glued_domain(arg, resolution))
-    if path.exists():
-        if resolution is not None:
-            raise UsageError(f"{arg!r} is a mesh already: the resolution {resolution!r} "
-                             "applies to presets, glued names, surface and curve files")
-        return open_mesh(path)
-    if path.suffix:
-        raise MeshError(f"mesh file not found: {arg}")
-    raise UsageError(f"{arg!r} is neither a mesh file nor a known domain name; known names: "
-                     f"{', '.join(known_names())}")
+    return sorted(set(glued_names()) | set(preset_names()))
 
 
 def open_surface(path: Path, resolution: str | None = None, domain: str = "solid",
                  margin: float | None = None, mesher: str | None = None) -> Source:
-    """The domain of a surface file (see :func:`open_source`)."""
+    """The domain of a surface file: the solid it bounds, or its complement in a box or a
+    ball, by ``domain``; ``margin`` and ``mesher`` as for
+    :func:`..meshing.user_surfaces.surface_domain`."""
     from ..mesh.surface_files import read_surface_file
     from ..meshing.user_surfaces import DOMAINS as SURFACE_DOMAINS
     from ..meshing.user_surfaces import surface_domain
@@ -153,8 +109,9 @@ CURVE_TUBE_FRACTION = 0.03
 def open_curves(path: Path, resolution: str | None = None, domain: str = "box",
                 margin: float | None = None, mesher: str | None = None,
                 tube_radius: float | None = None, size_field: tuple | None = None) -> Source:
-    """The complement of a knot or link read from a polyline file (see :func:`open_source`);
-    the components are named A, B, … (K for a knot), their meridians are the loops.
+    """The complement of a knot or link read from a polyline file (its tubes of radius
+    ``tube_radius``, default :data:`CURVE_TUBE_FRACTION`, in a box or a ball); the components
+    are named A, B, … (K for a knot), their meridians are the loops.
     ``size_field``: gmsh's background size field (:mod:`.adaptive`)."""
     import numpy as np
 
@@ -176,92 +133,72 @@ def open_curves(path: Path, resolution: str | None = None, domain: str = "box",
                                   resolution=resolution, mesher=mesher or "auto", **kw))
 
 
-def source_from_spec(spec: dict) -> Source:
-    """The Blender job's source: ``{"kind": "preset", "name"}``, ``{"kind": "surface", "path"
-    (an .npz with vertices, triangles), "name"}`` with ``spec["domain"]`` solid | box | ball,
-    ``{"kind": "curves", "path", "name", "names", "tube_radius"}`` (a knot or link: box |
-    ball) or ``{"kind": "mesh", "path"}``; ``spec["resolution"]``: a level name, an edge-length dict
-    or None (the preset's own); ``"adaptive"`` (presets of knot and link complements, surfaces)
-    meshes, solves ``spec["holonomy"]`` and remeshes near its zero surface (:mod:`.adaptive`)."""
-
-    source = spec.get("source") or {}
-    kind = source.get("kind")
-    resolution = spec.get("resolution")
-    if resolution == "adaptive":  # the mesh follows the class's zero surface (.adaptive)
-        from .adaptive import adaptive_source
-
-        common = (spec.get("holonomy"), None, spec.get("order"), spec.get("k"),
-                  spec.get("eigen"))
-        crossings = spec.get("crossings") or "resolve"
-        if kind == "preset":
-            return adaptive_source(str(source.get("name")), *common, crossings=crossings)
-        if kind == "surface":
-            return adaptive_source(str(source.get("name") or "surface"), *common,
-                                   mesher=spec.get("mesher"), domain=_spec_domain(spec),
-                                   crossings=crossings, surface=_spec_surface(source))
-        raise UsageError("Adaptive resolution remeshes a knot or link preset or a surface: "
-                         "choose another resolution for a curve or a mesh file.")
-    if kind == "preset":
-        from .presets import PresetError, build_preset_domain, load_preset
-
-        try:
-            preset = load_preset(source["name"])
-        except (KeyError, PresetError) as exc:
-            raise UsageError(f"There is no preset named {source.get('name')!r}.") from exc
-        return Source(build_preset_domain(preset, resolution=resolution), preset)
-    if kind == "surface":
-        from ..meshing.user_surfaces import surface_domain
-
-        v, f = _spec_surface(source)
-        return Source(surface_domain(v, f, _spec_domain(spec), resolution=resolution,
-                                     name=str(source.get("name") or "surface"),
-                                     mesher=spec.get("mesher") or "auto"))
-    if kind == "curves":
-        return _curves_from_spec(spec, source, resolution)
-    if kind == "mesh":
-        return open_mesh(source["path"])
-    raise UsageError("The job names no source: give a preset, a surface, curves or a mesh "
-                     "file.")
-
-
-def _spec_surface(source: dict):
+def surface_arrays(path: str | Path) -> tuple:
     """(V, F) of a job's surface: an .npz with ``vertices`` and ``triangles``."""
     import numpy as np
 
-    with np.load(source["path"]) as data:
+    with np.load(path) as data:
         return (np.asarray(data["vertices"], dtype=np.float64),
                 np.asarray(data["triangles"], dtype=np.int64))
 
 
-def _spec_domain(spec: dict) -> str:
-    which = spec.get("domain", "box")
+def checked_domain(which: str) -> str:
+    """``which`` if it is one of :data:`DOMAINS`, else a :class:`UsageError` naming them."""
     if which not in DOMAINS:
         raise UsageError(f"Unknown domain {which!r}: choose one of {', '.join(DOMAINS)}.")
     return which
 
 
-def _curves_from_spec(spec: dict, source: dict, resolution) -> Source:
+def open_preset(name: str, resolution: Any = None) -> Source:
+    """A preset by name (or ``.toml`` path), meshed at ``resolution``, with its own class."""
+    from .presets import PresetError, build_preset_domain, load_preset
+
+    try:
+        preset = load_preset(name)
+    except (KeyError, PresetError) as exc:
+        raise UsageError(f"There is no preset named {name!r}.") from exc
+    return Source(build_preset_domain(preset, resolution=resolution), preset)
+
+
+def open_glued(name: str, resolution: Any = None) -> Source:
+    """A glued closed manifold of the catalog (:func:`..manifolds.catalog.glued_domain`)."""
+    from ..manifolds.catalog import glued_domain
+
+    return Source(glued_domain(name, resolution))
+
+
+def open_surface_arrays(path: str | Path, name: str, domain: str, resolution: Any = None,
+                        mesher: str | None = None) -> Source:
+    """The domain of the job's surface (an .npz of :func:`surface_arrays`): the solid it
+    bounds or its complement in a box or a ball (``domain``)."""
+    from ..meshing.user_surfaces import surface_domain
+
+    v, f = surface_arrays(path)
+    return Source(surface_domain(v, f, checked_domain(domain), resolution=resolution,
+                                 name=name, mesher=mesher or "auto"))
+
+
+def open_curve_arrays(path: str | Path, name: str, names: list[str] | None,
+                      tube_radius: float, domain: str, resolution: Any = None,
+                      mesher: str | None = None) -> Source:
     """The complement of a knot or link in a box or a ball from a Blender curve object:
-    ``source["path"]`` an .npz with ``points`` (all components' points, in order) and
-    ``counts`` (points per component), ``tube_radius``, ``names`` (one per component)."""
+    ``path`` an .npz with ``points`` (all components' points, in order) and ``counts``
+    (points per component), ``names`` (one per component)."""
     import numpy as np
 
+    from ..mesh.surface_files import checked_curve
     from ..meshing.domains import link_complement
 
-    with np.load(source["path"]) as data:
+    with np.load(path) as data:
         points = np.asarray(data["points"], dtype=np.float64)
         counts = np.asarray(data["counts"], dtype=np.int64)
-    from ..mesh.surface_files import checked_curve
-
-    curves = [checked_curve(c, k + 1, f"the curve {source.get('name') or 'curve'!r}")
+    curves = [checked_curve(c, k + 1, f"the curve {name!r}")
               for k, c in enumerate(np.split(points, np.cumsum(counts)[:-1]))]
-    which = spec.get("domain", "box")
-    if which not in ("box", "ball"):
+    if domain not in ("box", "ball"):
         raise UsageError(f"A curve is a knot: its domain is the complement of its tube in a box "
-                         f"or a ball, not {which!r}.")
-    radius = float(source.get("tube_radius") or 0)
+                         f"or a ball, not {domain!r}.")
+    radius = float(tube_radius or 0)
     if not radius > 0:
         raise UsageError(f"The tube radius must be positive, got {radius:g}.")
-    return Source(link_complement(curves, radius, container=which, names=source.get("names"),
-                                  name=str(source.get("name") or "curve"),
-                                  resolution=resolution, mesher=spec.get("mesher") or "auto"))
+    return Source(link_complement(curves, radius, container=domain, names=names, name=name,
+                                  resolution=resolution, mesher=mesher or "auto"))

@@ -41,6 +41,7 @@ import numpy as np
 
 from .adaptive import TOPOLOGY_KEYS, adaptive_source
 from .pipeline import flipped_loops
+from .query import Query
 
 #: the link and knot presets of the study
 STUDY_PRESETS = ("hopf-link", "whitehead-link", "borromean-rings", "torus-link-2-4", "trefoil",
@@ -119,8 +120,8 @@ def study_rows(presets: Sequence[str] = STUDY_PRESETS, levels: Sequence[str] = (
 
     for name in presets:
         preset = load_preset(name)
-        eigen = preset.eigen_index
-        k = max(preset.k, eigen + 1)
+        q = Query().settle(preset)
+        eigen, k = q.eigen, q.k
         basis = None
         for level in levels:
             src = Source(build_preset_domain(preset, resolution=level), preset)

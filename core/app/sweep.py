@@ -18,6 +18,7 @@ import numpy as np
 from ..progress import Progress
 from ..stages.bundle import BundleError
 from .pipeline import Pipeline
+from .query import settled_k
 
 
 def phase_sweep(pipe: Pipeline, lo: float = 0.0, hi: float = 0.5, steps: int = 11,
@@ -49,7 +50,7 @@ def phase_sweep(pipe: Pipeline, lo: float = 0.0, hi: float = 0.5, steps: int = 1
         try:
             res = pipe.character_section(free, torsion, order, k, eigen)
         except BundleError as exc:  # the trivial bundle's constant: no zero set, still λ
-            spec = pipe.character_spectrum(free, torsion, order, max(k, eigen + 1))
+            spec = pipe.character_spectrum(free, torsion, order, settled_k(k, eigen))
             row.update(eigenvalues=[float(x) for x in spec.eigenvalues], section="trivial",
                        multiplicity=1, note=str(exc))
         else:
