@@ -123,7 +123,7 @@ def source_curves(obj: bpy.types.Object, domain: str, tube_fraction: float
 
 
 def curves_spec(obj: bpy.types.Object, domain: str, tube_fraction: float, workdir: str) -> dict:
-    """The job spec's source for a curve object (core: app.sources.source_from_spec, kind
+    """The job spec's source for a curve object (core: app.source_spec.SourceSpec.from_json, kind
     ``curves``): its polylines written to ``workdir/curves.npz`` (all points in order and the
     count per component), the tube radius and the component names."""
     curves, radius, names = source_curves(obj, domain, tube_fraction)

@@ -54,6 +54,7 @@ from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.surftopo import mismatched_edges
 from .pipeline import CROSSINGS, Pipeline
+from .query import Query
 from .report import (
     atomic_path,
     dumps,
@@ -270,17 +271,17 @@ def run_job(spec: dict, progress: Progress | None = None,
         elif spec.get("phases") is not None or spec.get("roots") is not None:
             summary.update(_character_compute(pipe, spec, arrays))
         else:
-            if pipe.basis.n == 0 and int(spec.get("eigen", 0)) == 0:
+            q = Query.from_json(spec)
+            if pipe.basis.n == 0 and q.eigen == 0:
                 raise JobError(
                     "This domain has H^1(M; Z2) = 0, so it carries no nontrivial real line "
                     "bundle and the trivial ground state (a constant) has no zero surface.")
-            pipe.crossings = spec.get("crossings", "resolve")
-            result = pipe.run(spec.get("holonomy"), order=int(spec.get("order", 1)),
-                              k=int(spec.get("k", 10)), eigen=int(spec.get("eigen", 0)))
+            pipe.crossings = q.crossings
+            result = pipe.run(q.holonomy_list, order=q.order, k=q.k, eigen=q.eigen)
             summary["holonomy"] = list(result.holonomy)
             summary["class"] = result.class_name
             summary["eigenvalues"] = [float(x) for x in result.eigenvalues]
-            gap = spectrum_report(result.spectrum, int(spec.get("eigen", 0)))
+            gap = spectrum_report(result.spectrum, q.eigen)
             for key in ("eigenvalue_gap", "eigenvalue_near", "eigenvalue_note"):
                 if key in gap:
                     summary[key] = gap[key]
@@ -327,8 +328,8 @@ def _character_compute(pipe: Pipeline, spec: dict, arrays: dict[str, np.ndarray]
     ``curve_offsets`` (p+1,), ``curve_closed`` (p,)) or the real zero surface."""
     free = [float(x) for x in spec.get("phases") or []]
     roots = [int(x) for x in spec.get("roots") or []]
-    res = pipe.character_section(free, roots, order=int(spec.get("order", 1)),
-                                 k=int(spec.get("k", 10)), eigen=int(spec.get("eigen", 0)))
+    q = Query.from_json(spec)
+    res = pipe.character_section(free, roots, order=q.order, k=q.k, eigen=q.eigen)
     out: dict = {"holonomy": [], "class": "character",
                  "character": {"phases": free, "roots": roots, "phase_loops": pipe.phase_loops},
                  "eigenvalues": [float(x) for x in res.spectrum.eigenvalues],
