@@ -109,20 +109,16 @@ def _query(args: argparse.Namespace) -> Query:
                  crossings=getattr(args, "crossings", "resolve"))
 
 
-def _source(args: argparse.Namespace, arg: str) -> SourceSpec:
-    """The command's :class:`.source_spec.SourceSpec` (``--resolution adaptive`` keeps the
-    command's query: the mesh is refined near its class's zero surface)."""
+def _open(args: argparse.Namespace, arg: str) -> Any:
+    """The command's source (:class:`.source_spec.SourceSpec`), opened; ``--resolution
+    adaptive`` refines the mesh near the zero surface of the command's query."""
     if args.resolution == "adaptive" and (getattr(args, "phases", None) is not None
                                           or getattr(args, "roots", None) is not None):
         raise UsageError("--resolution adaptive refines near the zero surface of a real class "
                          "(--flip / --holonomy), not of a --phases / --roots character")
-    return SourceSpec.from_args(arg, args.resolution, domain=args.domain, margin=args.margin,
-                                mesher=args.mesher, tube_radius=args.tube_radius,
-                                query=_query(args))
-
-
-def _open(args: argparse.Namespace, arg: str) -> Any:
-    return _source(args, arg).open(solver=getattr(args, "solver", "auto"))
+    return SourceSpec.from_args(arg, args.resolution, args.domain, args.margin, args.mesher,
+                                args.tube_radius, _query(args)).open(
+        solver=getattr(args, "solver", "auto"))
 
 
 def _mesher_keys(src: Any) -> dict:
