@@ -418,7 +418,10 @@ def compute_and_render(args: argparse.Namespace, out: Path) -> dict:
     stem = args.preset
     extra = []
     if args.eigen is not None:
-        s.k, s.eigen = max(s.k, args.eigen + 2), args.eigen
+        from flatbundle.core.app.query import settled_k
+
+        # one eigenvalue past the one shown, to compare with (its multiplicity, its gap)
+        s.k, s.eigen = settled_k(s.k, args.eigen, beyond=1), args.eigen
     if args.flip is not None or args.holonomy is not None:
         bpy.ops.flatbundle.analyze()
         choose_class(s, args.flip, args.holonomy)
