@@ -108,8 +108,8 @@ def study_rows(presets: Sequence[str] = STUDY_PRESETS, levels: Sequence[str] = (
                orders: Sequence[int] = (1,), adaptive: bool = False,
                on_row: Callable[[dict], None] | None = None) -> list[dict]:
     """The rows of the study (module doc); ``on_row`` sees each row as it is made."""
-    from .presets import build_preset_domain, load_preset
-    from .sources import Source
+    from .presets import load_preset
+    from .source_spec import SourceSpec
 
     rows: list[dict] = []
 
@@ -124,7 +124,7 @@ def study_rows(presets: Sequence[str] = STUDY_PRESETS, levels: Sequence[str] = (
         eigen, k = q.eigen, q.k
         basis = None
         for level in levels:
-            src = Source(build_preset_domain(preset, resolution=level), preset)
+            src = SourceSpec("preset", name=name, resolution=level).open()
             pipe = src.pipeline()
             basis = pipe.basis
             for order in orders:
@@ -143,8 +143,7 @@ def study_rows(presets: Sequence[str] = STUDY_PRESETS, levels: Sequence[str] = (
         if not adaptive:
             continue
         if basis is None:
-            basis = Source(build_preset_domain(preset, resolution="coarse"),
-                           preset).pipeline().basis
+            basis = SourceSpec("preset", name=name, resolution="coarse").open().pipeline().basis
         for order in orders:
             for h in all_classes(basis.n):
                 t0 = time.perf_counter()
