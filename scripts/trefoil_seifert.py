@@ -365,7 +365,7 @@ def cocycle_object(preset: str, resolution: str, flips: list[str]) -> bpy.types.
     """The interior triangles where the class's cocycle ω is −1 (phase ½), as a violet mesh
     object (the same cached mesh and Z2 basis as the add-on's compute)."""
     from flatbundle.core.app.cocycle import cocycle_surface
-    from flatbundle.core.app.sources import open_source
+    from flatbundle.core.app.source_spec import open_source
 
     pipe = open_source(preset, resolution).pipeline()
     h = pipe.resolve(flip=flips) if flips else pipe.default_class
@@ -418,7 +418,10 @@ def compute_and_render(args: argparse.Namespace, out: Path) -> dict:
     stem = args.preset
     extra = []
     if args.eigen is not None:
-        s.k, s.eigen = max(s.k, args.eigen + 2), args.eigen
+        from flatbundle.core.app.query import settled_k
+
+        # one eigenvalue past the one shown, to compare with (its multiplicity, its gap)
+        s.k, s.eigen = settled_k(s.k, args.eigen, beyond=1), args.eigen
     if args.flip is not None or args.holonomy is not None:
         bpy.ops.flatbundle.analyze()
         choose_class(s, args.flip, args.holonomy)

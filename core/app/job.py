@@ -52,11 +52,19 @@ import numpy as np
 
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
-from ..stages.curvature import surface_curvature
 from ..stages.surftopo import mismatched_edges
 from .pipeline import CROSSINGS, Pipeline
-from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summary
-from .sources import Source, UsageError, source_from_spec
+from .query import Query
+from .report import (
+    atomic_path,
+    dumps,
+    jsonable,
+    spectrum_report,
+    surface_report,
+    topology_summary,
+)
+from .source_spec import SourceSpec
+from .sources import Source, UsageError
 
 
 class JobError(ValueError):
@@ -201,11 +209,11 @@ def check_spec(spec) -> dict:
     return spec
 
 
-def open_pipeline(spec: dict, progress: Progress, cancel: CancelCheck
+def open_pipeline(source: SourceSpec, progress: Progress, cancel: CancelCheck
                   ) -> tuple[Source, Pipeline]:
-    """The spec's source (meshed or loaded) and a fresh Pipeline on it."""
+    """The source (meshed or loaded) and a fresh Pipeline on it."""
     progress("meshing", 0.0)
-    src = source_from_spec(spec)
+    src = source.open()
     progress("topology", 0.0)
     return src, src.pipeline(progress=progress, cancel=cancel)
 
@@ -241,7 +249,7 @@ def run_job(spec: dict, progress: Progress | None = None,
     action = check_spec(spec).get("action", "compute")
     try:
         if sources is None:
-            (src, pipe), reused = open_pipeline(spec, prog, cancel), False
+            (src, pipe), reused = open_pipeline(SourceSpec.from_json(spec), prog, cancel), False
         else:
             src, pipe, reused = sources.open(spec, prog, cancel)
         before = dict(pipe.timings)
@@ -263,22 +271,22 @@ def run_job(spec: dict, progress: Progress | None = None,
         elif spec.get("phases") is not None or spec.get("roots") is not None:
             summary.update(_character_compute(pipe, spec, arrays))
         else:
-            if pipe.basis.n == 0 and int(spec.get("eigen", 0)) == 0:
+            q = Query.from_json(spec)
+            if pipe.basis.n == 0 and q.eigen == 0:
                 raise JobError(
                     "This domain has H^1(M; Z2) = 0, so it carries no nontrivial real line "
                     "bundle and the trivial ground state (a constant) has no zero surface.")
-            pipe.crossings = spec.get("crossings", "resolve")
-            result = pipe.run(spec.get("holonomy"), order=int(spec.get("order", 1)),
-                              k=int(spec.get("k", 10)), eigen=int(spec.get("eigen", 0)))
+            pipe.crossings = q.crossings
+            result = pipe.run(q.holonomy_list, order=q.order, k=q.k, eigen=q.eigen)
             summary["holonomy"] = list(result.holonomy)
             summary["class"] = result.class_name
             summary["eigenvalues"] = [float(x) for x in result.eigenvalues]
-            gap = spectrum_report(result.spectrum, int(spec.get("eigen", 0)))
+            gap = spectrum_report(result.spectrum, q.eigen)
             for key in ("eigenvalue_gap", "eigenvalue_near", "eigenvalue_note"):
                 if key in gap:
                     summary[key] = gap[key]
             surf = result.surface
-            summary["surface"] = jsonable({**surf.topology(), **surface_curvature(surf)})
+            summary["surface"] = jsonable(surface_report(surf))
             arrays.update(zero_surface_arrays(surf))
             if spec.get("cocycle"):
                 from .cocycle import cocycle_surface
@@ -297,7 +305,7 @@ def run_job(spec: dict, progress: Progress | None = None,
                 except (CutError, ValueError) as exc:
                     summary.setdefault("notes", []).append(_sentence(str(exc)))
                 else:
-                    summary["cut"] = jsonable({**cut.topology(), **surface_curvature(cut)})
+                    summary["cut"] = jsonable(surface_report(cut))
                     arrays["cut_vertices"] = np.asarray(cut.vertices, dtype=np.float64)
                     arrays["cut_triangles"] = np.asarray(cut.triangles, dtype=np.int64)
     except (JobError, Cancelled):
@@ -320,8 +328,8 @@ def _character_compute(pipe: Pipeline, spec: dict, arrays: dict[str, np.ndarray]
     ``curve_offsets`` (p+1,), ``curve_closed`` (p,)) or the real zero surface."""
     free = [float(x) for x in spec.get("phases") or []]
     roots = [int(x) for x in spec.get("roots") or []]
-    res = pipe.character_section(free, roots, order=int(spec.get("order", 1)),
-                                 k=int(spec.get("k", 10)), eigen=int(spec.get("eigen", 0)))
+    q = Query.from_json(spec)
+    res = pipe.character_section(free, roots, order=q.order, k=q.k, eigen=q.eigen)
     out: dict = {"holonomy": [], "class": "character",
                  "character": {"phases": free, "roots": roots, "phase_loops": pipe.phase_loops},
                  "eigenvalues": [float(x) for x in res.spectrum.eigenvalues],
@@ -331,7 +339,7 @@ def _character_compute(pipe: Pipeline, spec: dict, arrays: dict[str, np.ndarray]
     if res.surface is not None:
         surf = res.surface
         out["section"] = "real"
-        out["surface"] = jsonable({**surf.topology(), **surface_curvature(surf)})
+        out["surface"] = jsonable(surface_report(surf))
         arrays.update(zero_surface_arrays(surf))
         return out
     out["section"] = "complex"
