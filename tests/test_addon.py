@@ -1433,3 +1433,108 @@ def test_registering_imports_no_core():
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+
+
+# ---------------------------------------------------------------- the job spec, pinned
+
+
+def _pinned_settings(bpy, case: str, ring_file: str) -> None:
+    """The panel settings (and scene) of one pinned case."""
+    s = bpy.context.scene.flatbundle
+    if case == "preset-own-resolution":
+        s.source, s.preset = "PRESET", "trefoil"
+    elif case == "preset-custom":
+        s.source, s.preset, s.use_preset_resolution = "PRESET", "trefoil", False
+        s.resolution, s.edge_length, s.resolve_crossings = "custom", 0.08, False
+        s.show_cut, s.cut_phi, s.show_cocycle = True, 0.25, True
+    elif case == "file-flips-phases":
+        s.source, s.mesh_path, s.order, s.k, s.eigen = "FILE", ring_file, "2", 6, 2
+        s.analyzed, s.analyzed_source = True, "ring"
+        for flip in (True, False):
+            s.generators.add().flip = flip
+        s.phases.add().value = 0.3
+        s.use_phases = True
+    elif case == "object-solid":
+        bpy.ops.mesh.primitive_cube_add()
+        s.source, s.domain, s.resolution = "OBJECT", "SOLID", "coarse"
+    else:  # "curve-ball-adaptive"
+        trefoil_curve(bpy, bevel=0.0)
+        s.source, s.domain, s.resolution, s.tube_radius = "OBJECT", "BALL", "adaptive", 0.05
+
+
+#: the job spec JSON the add-on sends (issue 22: it stays byte-for-byte the same); <W> is the
+#: operator's folder, <R> the ring file's
+PINNED_SPECS = {
+    ('preset-own-resolution', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": null}',
+    ('preset-custom', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "raw", "holonomy": null, "cut": false, "cut_phi": 0.25, '
+        '"cocycle": false, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": {"edge_length_fac": 0.07999999821186066, "optimize": true, '
+        '"num_opt_iter": 5, "stop_energy": 20.0}}',
+    ('file-flips-phases', 'analyze'):
+        '{"action": "analyze", "order": 2, "k": 6, "eigen": 2, "domain": "box", '
+        '"crossings": "resolve", "holonomy": [1, 0], "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "mesh", '
+        '"path": "<R>/ring.npz", "name": "ring"}}',
+    ('object-solid', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 10, "eigen": 0, "domain": "solid", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "surface", '
+        '"path": "<W>/surface.npz", "name": "Cube"}, "resolution": "coarse"}',
+    ('curve-ball-adaptive', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 10, "eigen": 0, "domain": "ball", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "curves", '
+        '"path": "<W>/curves.npz", "name": "Trefoil", "tube_radius": 0.47757581548635036, '
+        '"names": ["Trefoil"]}, "resolution": "adaptive"}',
+    ('preset-own-resolution', 'compute'):
+        '{"action": "compute", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": null}',
+    ('preset-custom', 'compute'):
+        '{"action": "compute", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "raw", "holonomy": null, "cut": true, "cut_phi": 0.25, '
+        '"cocycle": true, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": {"edge_length_fac": 0.07999999821186066, "optimize": true, '
+        '"num_opt_iter": 5, "stop_energy": 20.0}}',
+    ('file-flips-phases', 'compute'):
+        '{"action": "compute", "order": 2, "k": 6, "eigen": 2, "domain": "box", '
+        '"crossings": "resolve", "holonomy": [1, 0], "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": [0.30000001192092896], "source": {"kind": "mesh", '
+        '"path": "<R>/ring.npz", "name": "ring"}}',
+    ('object-solid', 'compute'):
+        '{"action": "compute", "order": 1, "k": 10, "eigen": 0, "domain": "solid", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "surface", '
+        '"path": "<W>/surface.npz", "name": "Cube"}, "resolution": "coarse"}',
+    ('curve-ball-adaptive', 'compute'):
+        '{"action": "compute", "order": 1, "k": 10, "eigen": 0, "domain": "ball", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "curves", '
+        '"path": "<W>/curves.npz", "name": "Trefoil", "tube_radius": 0.47757581548635036, '
+        '"names": ["Trefoil"]}, "resolution": "adaptive"}',
+}
+
+
+@pytest.mark.parametrize("case", ["preset-own-resolution", "preset-custom", "file-flips-phases",
+                                  "object-solid", "curve-ball-adaptive"])
+@pytest.mark.parametrize("action", ["analyze", "compute"])
+def test_the_job_spec_is_pinned(blender, ring_file, tmp_path, case, action):
+    """The spec for the same settings is the same JSON, byte for byte."""
+    import json
+
+    from flatbundle.flatbundle_addon.ops import make_spec
+
+    bpy = blender
+    _pinned_settings(bpy, case, ring_file)
+    with bpy.context.temp_override(**view3d_override(bpy)):
+        spec, _name = make_spec(bpy.context, action, str(tmp_path))
+    text = json.dumps(spec).replace(str(tmp_path), "<W>").replace(
+        str(Path(ring_file).parent), "<R>")
+    assert text == PINNED_SPECS[case, action]
