@@ -9,9 +9,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-
-class SourceError(ValueError):
-    """The chosen source cannot be used; the message is one sentence for the user."""
+from .spec import SourceError
 
 
 def object_triangles(obj: bpy.types.Object, depsgraph) -> tuple[np.ndarray, np.ndarray]:
@@ -81,19 +79,19 @@ def surface_problem(name: str, co: np.ndarray, sides: np.ndarray) -> str | None:
             "closed surface (fill the holes)")
 
 
-def open_mesh_problem(obj: bpy.types.Object) -> str | None:
-    """:func:`surface_problem` of a mesh object's own polygons (cheap, cached by its counts;
-    for the buttons' hints — the run checks the evaluated triangles)."""
+def open_mesh_key(obj: bpy.types.Object) -> tuple:
+    """What :func:`open_mesh_problem` of a mesh object depends on (for a cache): the object's
+    and mesh's names and the mesh's element counts."""
     me = obj.data
-    key = (obj.name, me.name, len(me.vertices), len(me.edges), len(me.loops),
-           len(me.polygons))
-    if _OPEN_CACHE.get("key") != key:
-        co, sides = polygon_edges(me)
-        _OPEN_CACHE.update(key=key, problem=surface_problem(obj.name, co, sides))
-    return _OPEN_CACHE["problem"]
+    return (obj.name, me.name, len(me.vertices), len(me.edges), len(me.loops),
+            len(me.polygons))
 
 
-_OPEN_CACHE: dict = {}
+def open_mesh_problem(obj: bpy.types.Object) -> str | None:
+    """:func:`surface_problem` of a mesh object's own polygons (for the buttons' hints — the
+    run checks the evaluated triangles; :meth:`.session.Session.open_problem` keeps it)."""
+    co, sides = polygon_edges(obj.data)
+    return surface_problem(obj.name, co, sides)
 
 
 def source_surface(context, obj) -> tuple[np.ndarray, np.ndarray]:

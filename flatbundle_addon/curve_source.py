@@ -16,7 +16,7 @@ import os
 import bpy
 import numpy as np
 
-from .bridge import SourceError
+from .spec import SourceError
 
 
 def curve_problem(obj: bpy.types.Object, domain: str) -> str | None:

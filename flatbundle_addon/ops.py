@@ -13,187 +13,21 @@ undo step that the operator pushes itself (in a window, from a script and headle
 from __future__ import annotations
 
 import contextlib
-import os
 import shutil
 import tempfile
 
 import bpy
-import numpy as np
 from bpy.app.handlers import persistent
 
-from .bridge import SourceError, open_mesh_problem, source_surface
-from .curve_source import curve_problem, curves_spec
 from .results import apply_result, clear_results
-from .runner import OPERATOR_PREFIX, JobServer, clean_stale_dirs, overall_fraction
+from .runner import OPERATOR_PREFIX, clean_stale_dirs, overall_fraction
+from .session import SESSION
+from .source import make_spec, run_problem
+from .texts import CANCELLED, cache_cleared, cache_description, error_text, status_bar
 
 #: prefix of the operators' temporary directories (with this process's pid, so a killed
 #: Blender's are found and removed: runner.clean_stale_dirs)
 TEMP_PREFIX = OPERATOR_PREFIX
-_ACTIVE: dict[str, object] = {}  # the one running interactive job: {"op": operator, ...}
-_SERVER: dict[str, JobServer] = {}  # the child kept alive between clicks: {"server": ...}
-
-
-def job_server() -> JobServer:
-    """The add-on's persistent child process (created on first use, started by submit)."""
-    if "server" not in _SERVER:
-        _SERVER["server"] = JobServer(extra_paths=tuple(_extension_site_packages()))
-    return _SERVER["server"]
-
-
-def stop_server() -> None:
-    """End the persistent child, if any: no process and no temporary directory is left."""
-    server = _SERVER.pop("server", None)
-    if server is not None:
-        server.stop()
-
-
-def source_name(settings, context) -> str | None:
-    """Name of the current source (active object name or preset name), or None."""
-    if settings.source == "PRESET":
-        return None if settings.preset in ("", "NONE") else settings.preset
-    if settings.source == "FILE":
-        path = bpy.path.abspath(settings.mesh_path)
-        return os.path.splitext(os.path.basename(path))[0] or None
-    obj = context.active_object
-    return obj.name if obj is not None else None
-
-
-def source_problem(settings, context) -> str | None:
-    """Why the current source cannot run (cheap checks for poll/panel), or None."""
-    if _ACTIVE:
-        return "A Flat Bundle job is already running (press Esc to cancel it)"
-    if settings.source == "PRESET":
-        if settings.preset in ("", "NONE"):
-            return "No presets are installed"
-        return None
-    if settings.source == "FILE":
-        path = bpy.path.abspath(settings.mesh_path)
-        if not settings.mesh_path:
-            return "Choose a tetrahedral mesh file"
-        if not os.path.isfile(path):
-            return f"The mesh file {os.path.basename(path)!r} does not exist"
-        return None
-    obj = context.active_object
-    if obj is None:
-        return "Select a mesh or curve object first (there is no active object)"
-    if obj.type == "CURVE":
-        return curve_problem(obj, settings.domain)
-    if obj.type != "MESH":
-        return f"The active object {obj.name!r} is not a mesh or a curve"
-    if not obj.modifiers and obj.mode != "EDIT":  # else the evaluated mesh is checked on run
-        return open_mesh_problem(obj)
-    return None
-
-
-_PRESET_KINDS: dict[str, tuple[str | None, str | None]] = {}
-
-
-def preset_shape(name: str) -> tuple[str | None, str | None]:
-    """(domain type, container) of a preset: ("link-complement", "box" | "ball"),
-    ("solid-tube", None), ("glued", None), ...; (None, None) if it cannot be read."""
-    if name not in _PRESET_KINDS:
-        try:
-            from ..core.app.presets import load_preset
-
-            d = load_preset(name).domain
-            kind = d.get("type")
-            box = d.get("container", "box") if kind == "link-complement" else None
-            _PRESET_KINDS[name] = (kind, box)
-        except Exception:
-            _PRESET_KINDS[name] = (None, None)
-    return _PRESET_KINDS[name]
-
-
-def output_options(settings, obj=None) -> tuple[bool, str | None]:
-    """Which display options act on the current source (``obj``: the active object): (the
-    tube option, the container: "box", "ball" or None). The tube exists for presets with a
-    tube or solid and for a curve object (its knot tube); a container for complements in a
-    box or a ball (never for a solid, a mesh file or a closed manifold)."""
-    if settings.source == "PRESET":
-        kind, box = preset_shape(settings.preset)
-        return kind in ("link-complement", "solid-tube", "solid-voxels"), box
-    if settings.source == "OBJECT":
-        curve = obj is not None and obj.type == "CURVE"
-        return curve, {"BOX": "box", "BALL": "ball"}.get(settings.domain)
-    return False, None
-
-
-def holonomy_of(settings, name: str | None) -> list[int] | None:
-    """Per-generator holonomy from the panel toggles if they belong to this source."""
-    if settings.analyzed and settings.analyzed_source == name and len(settings.generators):
-        return [int(g.flip) for g in settings.generators]
-    return None
-
-
-def phases_of(settings, name: str | None) -> list[float] | None:
-    """The phase sliders' values if phases are chosen and belong to this source."""
-    if (settings.use_phases and settings.analyzed and settings.analyzed_source == name
-            and len(settings.phases)):
-        return [float(p.value) for p in settings.phases]
-    return None
-
-
-def resolution_of(settings) -> str | dict:
-    """The core's resolution argument: a named resolution, or for Custom the relative edge
-    length with the Preview level's mesh optimization (without it fTetWild leaves flat tets,
-    and the edge length barely changes the mesh)."""
-    if settings.resolution == "custom":
-        from ..core.meshing.domains import RESOLUTIONS
-
-        return {**RESOLUTIONS["preview"], "edge_length_fac": float(settings.edge_length)}
-    return settings.resolution
-
-
-def make_spec(context, action: str, workdir: str) -> tuple[dict, str]:
-    """The job spec for the panel's settings and the source's name; raises SourceError."""
-    settings = context.scene.flatbundle
-    problem = source_problem(settings, context)
-    if problem:
-        raise SourceError(problem + ".")
-    name = source_name(settings, context)
-    spec: dict = {"action": action, "order": int(settings.order), "k": int(settings.k),
-                  "eigen": int(settings.eigen), "domain": settings.domain.lower(),
-                  "crossings": "resolve" if settings.resolve_crossings else "raw",
-                  "holonomy": holonomy_of(settings, name),
-                  "cut": bool(settings.show_cut) and action == "compute",
-                  "cut_phi": float(settings.cut_phi),
-                  "cocycle": bool(settings.show_cocycle) and action == "compute",
-                  "phases": phases_of(settings, name) if action == "compute" else None}
-    if settings.eigen >= settings.k:
-        raise SourceError(f"The eigen index {settings.eigen} must be below the number of "
-                          f"eigenpairs {settings.k}.")
-    if settings.source == "PRESET":
-        spec["source"] = {"kind": "preset", "name": name}
-        spec["resolution"] = None if settings.use_preset_resolution else resolution_of(settings)
-    elif settings.source == "FILE":
-        spec["source"] = {"kind": "mesh", "path": bpy.path.abspath(settings.mesh_path),
-                          "name": name}
-    elif context.active_object.type == "CURVE":
-        spec["source"] = curves_spec(context.active_object, settings.domain,
-                                     float(settings.tube_radius), workdir)
-        spec["resolution"] = resolution_of(settings)
-    else:
-        v, f = source_surface(context, context.active_object)
-        path = os.path.join(workdir, "surface.npz")
-        np.savez(path, vertices=v, triangles=f)
-        spec["source"] = {"kind": "surface", "path": path, "name": name}
-        spec["resolution"] = resolution_of(settings)
-    return spec, name
-
-
-def _error_text(exc: BaseException, starting: bool = False) -> str:
-    """One sentence for the user from an exception of the job (or of starting its child)."""
-    from ..core.app.job import JobError
-
-    if isinstance(exc, SourceError | JobError):
-        return str(exc)
-    if isinstance(exc, ImportError):
-        return f"The flatbundle core is incomplete here ({exc})."
-    if isinstance(exc, MemoryError):
-        return "Out of memory: choose a coarser resolution or linear accuracy."
-    if starting and isinstance(exc, OSError | RuntimeError):
-        return f"The solver process could not start ({exc})."
-    return f"Internal error ({type(exc).__name__}: {exc})."
 
 
 class _FlatBundleJob:
@@ -201,7 +35,7 @@ class _FlatBundleJob:
 
     Every exit path — success, bad input, cancel, an exception in ``invoke``/``modal`` —
     removes the temporary directory, ends the progress display and clears the running
-    state (:data:`_ACTIVE`), so the buttons are usable again at once.
+    state (:attr:`.session.Session.active`), so the buttons are usable again at once.
     """
 
     action = "compute"
@@ -211,9 +45,7 @@ class _FlatBundleJob:
         settings = getattr(context.scene, "flatbundle", None)
         if settings is None:
             return False
-        problem = source_problem(settings, context)
-        if problem is None and cls.action == "compute":
-            problem = compute_problem(settings, context)
+        problem = run_problem(settings, context, cls.action)
         if problem:
             cls.poll_message_set(problem)
             return False
@@ -227,8 +59,8 @@ class _FlatBundleJob:
         return {"CANCELLED"}
 
     def _cancelled(self, context) -> set[str]:
-        context.scene.flatbundle.status = "Cancelled: nothing was added."
-        self.report({"WARNING"}, "Cancelled: nothing was added.")
+        context.scene.flatbundle.status = CANCELLED
+        self.report({"WARNING"}, CANCELLED)
         return {"CANCELLED"}
 
     def execute(self, context):
@@ -242,7 +74,7 @@ class _FlatBundleJob:
             except Cancelled:
                 return self._cancelled(context)
             except (Exception, SystemExit) as exc:  # bad input or a bug: one report, no exit
-                return self._fail(context, _error_text(exc))
+                return self._fail(context, error_text(exc))
         self._undo_step(before=True)
         self.report({"INFO"}, apply_result(context, name, spec, summary, arrays))
         self._undo_step()
@@ -271,7 +103,7 @@ class _FlatBundleJob:
         submitted = False
         try:
             self._spec, self._name = make_spec(context, self.action, self._tmp)
-            self._runner = job_server()
+            self._runner = SESSION.server()
             self._runner.submit(self._spec)
             submitted = True
             wm = context.window_manager
@@ -282,15 +114,15 @@ class _FlatBundleJob:
             if submitted:
                 self._runner.cancel()
             self._finish(context)
-            return self._fail(context, _error_text(exc, starting=True))
-        _ACTIVE["op"] = self
+            return self._fail(context, error_text(exc, starting=True))
+        SESSION.begin(self)
         self._status(context, "starting")
         return {"RUNNING_MODAL"}
 
     def _status(self, context, text: str | None) -> None:
         if context.workspace is not None:
             context.workspace.status_text_set(
-                None if text is None else f"Flat Bundle {self.action}: {text} (Esc to cancel)")
+                None if text is None else status_bar(self.action, text))
 
     def running_text(self) -> str:
         """What the running job does now (the panel shows it while the job runs)."""
@@ -308,10 +140,13 @@ class _FlatBundleJob:
             wm.progress_end()
         with contextlib.suppress(Exception):
             self._status(context, None)
+        self.discard()
+        SESSION.end(self)
+
+    def discard(self) -> None:
+        """Remove the job's temporary directory (if it has one)."""
         if getattr(self, "_tmp", None):
             shutil.rmtree(self._tmp, ignore_errors=True)
-        if _ACTIVE.get("op") is self or not _ACTIVE.get("op"):
-            _ACTIVE.clear()
 
     def modal(self, context, event):
         try:
@@ -321,7 +156,7 @@ class _FlatBundleJob:
                 if self._runner is not None and not self._runner.done:
                     self._runner.cancel()
             self._finish(context)
-            return self._fail(context, _error_text(exc))
+            return self._fail(context, error_text(exc))
 
     def _modal(self, context, event):
         runner = self._runner
@@ -358,42 +193,12 @@ class _FlatBundleJob:
         self._finish(context)
 
 
-def running_job():
-    """The running interactive operator (its :meth:`running_text`), or None."""
-    return _ACTIVE.get("op")
-
-
 def _redraw_panels(context) -> None:
     """Redraw the 3D Views' sidebars, so the panel's progress line follows the job."""
     screen = getattr(context, "screen", None)
     for area in getattr(screen, "areas", ()):
         if area.type == "VIEW_3D":
             area.tag_redraw()
-
-
-def compute_problem(settings, context) -> str | None:
-    """Why Compute cannot run although the source is fine (b_1 = 0 after Analyze), or None."""
-    name = source_name(settings, context)
-    if phases_of(settings, name) is not None:
-        return None if settings.eigen < settings.k else (
-            "The eigen index must be below the number of eigenpairs")
-    if settings.analyzed and settings.analyzed_source == name and not len(settings.generators):
-        return "This domain has H^1(M; Z2) = 0, so there is no nontrivial real bundle"
-    if settings.eigen >= settings.k:
-        return "The eigen index must be below the number of eigenpairs"
-    return None
-
-
-def _extension_site_packages() -> list[str]:
-    """Blender's extension wheels directory (where bundled wheels are installed)."""
-    import sys
-
-    try:
-        base = bpy.utils.user_resource("EXTENSIONS")
-    except Exception:
-        return []
-    ver = f"python{sys.version_info.major}.{sys.version_info.minor}"
-    return [os.path.join(base, ".local", "lib", ver, "site-packages")]
 
 
 class FLATBUNDLE_OT_analyze(_FlatBundleJob, bpy.types.Operator):
@@ -438,10 +243,6 @@ class FLATBUNDLE_OT_use_eigenfunction(bpy.types.Operator):
             return {"CANCELLED"}
 
 
-def _megabytes(n: int) -> str:
-    return f"{n / 2**20:.1f} MB"
-
-
 class FLATBUNDLE_OT_clear_cache(bpy.types.Operator):
     """Remove every cached tetrahedral mesh (the next run of each domain meshes it again)"""
 
@@ -453,18 +254,12 @@ class FLATBUNDLE_OT_clear_cache(bpy.types.Operator):
     def description(cls, context, properties):
         from ..core.meshing.cache import cache_stats
 
-        st = cache_stats()
-        return (f"Remove the {st['entries']} cached tetrahedral meshes "
-                f"({_megabytes(st['bytes'])}, kept in {st['folder']}, at most "
-                f"{_megabytes(st['limit_bytes'])}); the next run of each domain meshes it "
-                "again")
+        return cache_description(cache_stats())
 
     def execute(self, context):
         from ..core.meshing.cache import clear_cache
 
-        done = clear_cache()
-        self.report({"INFO"}, f"Removed {done['removed']} cached meshes "
-                              f"({_megabytes(done['bytes'])}) from {done['folder']}.")
+        self.report({"INFO"}, cache_cleared(clear_cache()))
         return {"FINISHED"}
 
 
@@ -474,12 +269,8 @@ CLASSES = (FLATBUNDLE_OT_analyze, FLATBUNDLE_OT_compute, FLATBUNDLE_OT_use_eigen
 
 def cancel_active() -> None:
     """Stop the persistent child and with it a running interactive job (on unregister and
-    on loading a file): no child process is left behind."""
-    stop_server()
-    op = _ACTIVE.get("op")
-    if op is not None and getattr(op, "_tmp", None):
-        shutil.rmtree(op._tmp, ignore_errors=True)
-    _ACTIVE.clear()
+    on loading a file): no child process is left behind (:meth:`.session.Session.close`)."""
+    SESSION.close()
 
 
 @persistent

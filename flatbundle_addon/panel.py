@@ -5,14 +5,11 @@ from __future__ import annotations
 import bpy
 
 from .curve_source import bevel_radius
-from .ops import compute_problem, output_options, running_job, source_name, source_problem
-
-
-def h1_text(rank: int, torsion: str) -> str:
-    """H_1 as a sum a Blender user can read: 'Z + Z + Z2', '0'."""
-    parts = ["Z"] * rank if rank <= 4 else [f"Z^{rank}"]
-    parts += [t for t in torsion.split(", ") if t]
-    return " + ".join(parts) or "0"
+from .results import torsion_of
+from .session import SESSION
+from .source import display_options, source_name, source_problem
+from .spec import compute_problem
+from .texts import eigenvalue_label, h1_line, near_lines, nodal_text, surface_lines
 
 
 def draw_settings(layout, settings, context) -> None:
@@ -54,7 +51,7 @@ def draw_settings(layout, settings, context) -> None:
     row.prop(settings, "eigen", text="")
     col.prop(settings, "resolve_crossings")
     row = col.row(align=True)
-    tube, container = output_options(settings, context.active_object)  # only where it acts
+    tube, container = display_options(settings, context)  # only where it acts
     if tube:
         row.prop(settings, "show_tube", toggle=True)
     if container:
@@ -69,7 +66,7 @@ def draw_settings(layout, settings, context) -> None:
     row = layout.row(align=True)
     row.enabled = problem is None
     row.operator("flatbundle.analyze", icon="VIEWZOOM")
-    cproblem = problem or compute_problem(settings, context)
+    cproblem = problem or compute_problem(settings, source_name(settings, context))
     sub = row.row(align=True)
     sub.enabled = cproblem is None
     sub.operator("flatbundle.compute", icon="MOD_SMOOTH")
@@ -86,8 +83,7 @@ def draw_analysis(layout, settings, context) -> None:
     stale = settings.analyzed_source != source_name(settings, context)
     box.label(text=f"Domain of {settings.analyzed_source}"
               + (" (other source)" if stale else ""), icon="OUTLINER_OB_MESH")
-    box.label(text=f"H1 = {h1_text(settings.h1_rank, settings.h1_torsion)}   "
-                   f"({settings.mesh_tets} tetrahedra)")
+    box.label(text=h1_line(settings.h1_rank, torsion_of(settings), settings.mesh_tets))
     if settings.mesher:
         box.label(text=f"Meshed by {settings.mesher}", icon="MESH_ICOSPHERE")
     phases = settings.use_phases and len(settings.phases)
@@ -116,26 +112,23 @@ def draw_results(layout, settings) -> None:
     box.label(text="Eigenvalues", icon="SEQ_HISTOGRAM")
     flow = box.grid_flow(columns=2, even_columns=True, align=True)
     for i, ev in enumerate(settings.eigenvalues):
-        mark = " <" if i == settings.eigen else ""
-        flow.label(text=f"{i}: {ev.value:.5g}{mark}")
+        flow.label(text=eigenvalue_label(i, ev.value, settings.eigen))
     if 0 <= settings.eigen_near < len(settings.eigenvalues):
         j = settings.eigen_near
-        box.label(text=f"Eigenvalues {min(j, settings.eigen)} and {max(j, settings.eigen)} are "
-                       "nearly equal:", icon="ERROR")
-        box.label(text="where the surface lands is arbitrary between them")
+        first, second = near_lines(j, settings.eigen)
+        box.label(text=first, icon="ERROR")
+        box.label(text=second)
         box.operator("flatbundle.use_eigenfunction",
                      text=f"Compare With Eigenfunction {j}").index = j
     if settings.section == "complex":
         box.label(text="Nodal curves", icon="CURVE_DATA")
-        box.label(text=f"{settings.nodal_loops} loop(s), {settings.nodal_arcs} arc(s), "
-                       f"length {settings.nodal_length:.4g}")
+        box.label(text=nodal_text(settings.nodal_loops, settings.nodal_arcs,
+                                  settings.nodal_length))
         return
     box.label(text="Zero surface", icon="MESH_ICOSPHERE")
-    kind = "genus" if settings.orientable else "crosscaps (non-orientable genus)"
-    box.label(text=f"Euler characteristic {settings.euler_characteristic}, "
-                   f"{settings.boundary_loops} boundary loop(s)")
-    box.label(text=f"{'Orientable' if settings.orientable else 'Non-orientable'}, "
-                   f"{kind} {settings.genus}, {settings.components} component(s)")
+    for line in surface_lines(settings.euler_characteristic, settings.boundary_loops,
+                              settings.orientable, settings.genus, settings.components):
+        box.label(text=line)
 
 
 class VIEW3D_PT_flatbundle(bpy.types.Panel):
@@ -151,7 +144,7 @@ class VIEW3D_PT_flatbundle(bpy.types.Panel):
         draw_settings(self.layout, settings, context)
         draw_analysis(self.layout, settings, context)
         draw_results(self.layout, settings)
-        job = running_job()
+        job = SESSION.active
         if job is not None:
             self.layout.label(text=job.running_text() + " (Esc to cancel)", icon="TIME")
         elif settings.status:

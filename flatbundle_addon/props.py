@@ -13,29 +13,14 @@ from bpy.props import (
     StringProperty,
 )
 
-_PRESET_ITEMS: list[tuple[str, str, str]] = []
+from .session import SESSION
+from .spec import RESOLUTION_DEFAULT, RESOLUTION_DESCRIPTION, RESOLUTION_ITEMS
 
 
 def preset_items(_self=None, _context=None) -> list[tuple[str, str, str]]:
-    """Enum items from the core's preset list (kept referenced: Blender needs stable strings)."""
-    global _PRESET_ITEMS
-    if not _PRESET_ITEMS:
-        items = []
-        try:
-            from ..core.app.presets import list_presets
-
-            for entry in list_presets():
-                name = entry if isinstance(entry, str) else getattr(entry, "name", None)
-                if name is None and isinstance(entry, dict):
-                    name = entry.get("name")
-                desc = "" if isinstance(entry, str) else (
-                    getattr(entry, "description", None)
-                    or (entry.get("description", "") if isinstance(entry, dict) else ""))
-                items.append((str(name), str(name), str(desc) or f"Preset {name}"))
-        except Exception:  # presets unavailable: the panel says so
-            items = []
-        _PRESET_ITEMS = items or [("NONE", "(no presets)", "No presets are installed")]
-    return _PRESET_ITEMS
+    """Enum items of the installed presets (:meth:`.session.Session.preset_items`: kept
+    referenced, refreshed when the presets change)."""
+    return SESSION.preset_items()
 
 
 class FLATBUNDLE_PG_generator(bpy.types.PropertyGroup):
@@ -58,6 +43,13 @@ class FLATBUNDLE_PG_phase(bpy.types.PropertyGroup):
         description="Holonomy e^(2 pi i theta) around this loop, theta in turns: 0 is the "
                     "trivial bundle, 1/2 the real twisted one (a zero surface), anything else "
                     "a complex bundle whose eigenfunction vanishes on nodal curves")
+
+
+class FLATBUNDLE_PG_torsion(bpy.types.PropertyGroup):
+    """One invariant factor of the torsion of H_1 (a cyclic summand Z_t)."""
+
+    value: IntProperty(name="Order", min=2, default=2,
+                       description="Order t of the cyclic summand Z_t of H_1")
 
 
 class FLATBUNDLE_PG_eigenvalue(bpy.types.PropertyGroup):
@@ -111,16 +103,8 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
                     "link), relative to the curve's bounding box diagonal; a curve with a "
                     "round bevel uses its bevel depth times the object's scale instead")
     resolution: EnumProperty(
-        name="Resolution", default="preview",
-        description="Tetrahedral mesh resolution of the domain (finer is slower)",
-        items=[("coarse", "Coarse", "Very coarse mesh: seconds, for a first look"),
-               ("preview", "Preview", "Coarse mesh for a quick, fairly faithful look"),
-               ("default", "Default", "Optimized mesh of moderate size"),
-               ("fine", "Fine", "Fine optimized mesh: slow"),
-               ("adaptive", "Adaptive", "Knot and link presets and mesh objects (gmsh): a "
-                "coarse mesh refined near the zero surface and the tubes until its topology "
-                "is stable"),
-               ("custom", "Custom", "Use the relative edge length below")])
+        name="Resolution", default=RESOLUTION_DEFAULT, description=RESOLUTION_DESCRIPTION,
+        items=RESOLUTION_ITEMS)
     edge_length: FloatProperty(
         name="Edge Length", default=0.05, min=0.005, max=0.5, precision=3, step=1,
         description="Target tetrahedron edge length relative to the domain's bounding box "
@@ -177,8 +161,9 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
     analyzed_source: StringProperty(
         name="Analyzed Source", description="Source (object or preset) the results belong to")
     h1_rank: IntProperty(name="H1 Rank", description="Rank of the free part of H_1(M; Z)")
-    h1_torsion: StringProperty(
-        name="H1 Torsion", description="Invariant factors of the torsion of H_1(M; Z)")
+    h1_torsion: CollectionProperty(
+        type=FLATBUNDLE_PG_torsion, name="H1 Torsion",
+        description="Invariant factors of the torsion of H_1(M; Z)")
     mesh_tets: IntProperty(name="Tetrahedra", description="Tetrahedra in the last mesh")
     mesher: StringProperty(name="Mesher", description="Which mesher made the last mesh, and why")
     generators: CollectionProperty(
@@ -232,8 +217,8 @@ class FLATBUNDLE_PG_settings(bpy.types.PropertyGroup):
         name="Status", description="Message of the last run")
 
 
-CLASSES = (FLATBUNDLE_PG_generator, FLATBUNDLE_PG_phase, FLATBUNDLE_PG_eigenvalue,
-           FLATBUNDLE_PG_settings)
+CLASSES = (FLATBUNDLE_PG_generator, FLATBUNDLE_PG_phase, FLATBUNDLE_PG_torsion,
+           FLATBUNDLE_PG_eigenvalue, FLATBUNDLE_PG_settings)
 
 
 def register() -> None:
@@ -248,4 +233,3 @@ def unregister() -> None:
     del bpy.types.Scene.flatbundle
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)
-    _PRESET_ITEMS.clear()

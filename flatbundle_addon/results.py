@@ -7,6 +7,7 @@ import bpy
 import numpy as np
 
 from .output import build_output
+from .texts import analysis_status, compute_status, mesher_text
 
 
 def apply_result(context, name: str, spec: dict, summary: dict,
@@ -25,11 +26,11 @@ def apply_result(context, name: str, spec: dict, summary: dict,
     settings.analyzed = True
     settings.analyzed_source = name
     settings.h1_rank = int(h1.get("rank", 0))
-    settings.h1_torsion = ", ".join(f"Z{t}" for t in h1.get("torsion", []))
+    settings.h1_torsion.clear()
+    for t in h1.get("torsion", []):
+        settings.h1_torsion.add().value = int(t)
     settings.mesh_tets = int(summary.get("mesh", {}).get("tets", 0))
-    m = summary.get("mesh", {})
-    settings.mesher = (f"{m['mesher']}: {m.get('mesher_reason', '')}".rstrip(": ")
-                       if m.get("mesher") else "")
+    settings.mesher = mesher_text(summary.get("mesh", {}))
     if spec.get("phases") is None:  # a character's compute leaves the sign flips alone
         settings.generators.clear()
         for label, flip in zip(names, initial, strict=True):
@@ -46,12 +47,7 @@ def apply_result(context, name: str, spec: dict, summary: dict,
             p.value = old.get(label, 0.5)
     if spec["action"] == "analyze":
         settings.computed = False
-        from .panel import h1_text
-
-        n = len(names)
-        msg = (f"H1 = {h1_text(settings.h1_rank, settings.h1_torsion)}: "
-               + (f"{n} loop{'s' if n != 1 else ''} to flip the sign around." if n else
-                  "no loop to flip around, only the trivial bundle."))
+        msg = analysis_status(settings.h1_rank, torsion_of(settings), len(names))
         settings.status = msg
         return msg
     surf = summary.get("surface") or {}
@@ -77,40 +73,14 @@ def apply_result(context, name: str, spec: dict, summary: dict,
                         show_tube=settings.show_tube, show_box=settings.show_box,
                         curve_radius=settings.curve_radius,
                         keep=() if src_obj is None else (src_obj,))
-    if "cut" in made:
-        cut = summary.get("cut") or {}
-        notes = [f"Harmonic cut: Euler characteristic {cut.get('euler_characteristic', '?')}, "
-                 f"{cut.get('boundary_loops', '?')} boundary loop(s)."]
-    else:
-        notes = []
-    if "cocycle" in made:
-        coc = summary.get("cocycle") or {}
-        notes.append(f"Cocycle: {coc.get('triangles', '?')} triangles, Euler characteristic "
-                     f"{coc.get('euler_characteristic', '?')}.")
-    notes += [str(n) for n in summary.get("notes") or []]  # e.g. why the cut was skipped
-    if summary.get("eigenvalue_note"):
-        note = str(summary["eigenvalue_note"])
-        notes.append(note[:1].upper() + note[1:] + ".")
-    if settings.section == "complex":
-        phases = ", ".join(f"{x:.3g}" for x in (summary.get("character") or {}).get("phases", []))
-        msg = (f"Nodal curves (phase {phases}): {settings.nodal_loops} loop(s), "
-               f"{settings.nodal_arcs} arc(s), length {settings.nodal_length:.4g}."
-               if "curves" in made else f"Phase {phases}: the eigenfunction has no zeros "
-               "(no nodal curves; nothing was added).")
-    elif "surface" not in made:
-        msg = "The eigenfunction has no zero surface for this class (nothing was added)."
-    else:
-        msg = (f"Surface: Euler characteristic {settings.euler_characteristic}, "
-               f"{settings.boundary_loops} boundary loop(s), "
-               f"{'orientable' if settings.orientable else 'non-orientable'}.")
-        crossed = (summary.get("surface") or {}).get("crossings") or {}
-        if crossed.get("regions_resolved"):
-            raw = crossed.get("raw") or {}
-            msg += (f" {crossed['regions_resolved']} near-crossing(s) resolved (the plain zero "
-                    f"set: Euler characteristic {raw.get('euler_characteristic', '?')}).")
-    msg = " ".join([msg, *notes])
+    msg = compute_status(summary, made)
     settings.status = msg
     return msg
+
+
+def torsion_of(settings) -> list[int]:
+    """The torsion orders of H_1 stored by the last Analyze (invariant factors, in order)."""
+    return [int(t.value) for t in settings.h1_torsion]
 
 
 def clear_results(settings, action: str) -> None:

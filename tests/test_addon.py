@@ -203,13 +203,15 @@ def test_panel_draws_in_every_state(blender, ring_file):
 
     # after an analysis with no Z2 generator: Compute is disabled and says why
     s.analyzed, s.analyzed_source = True, "ring"
-    s.h1_rank, s.h1_torsion = 0, ""
+    s.h1_rank = 0
+    s.h1_torsion.clear()
     log = draw_panel(bpy)
     assert ops_enabled(log)["flatbundle.compute"] is False
     assert any("no nontrivial real bundle" in e[1] for e in log if e[0] == "label")
 
     # with generators, torsion and a finished Compute
-    s.h1_rank, s.h1_torsion = 1, "Z2"
+    s.h1_rank = 1
+    s.h1_torsion.add().value = 2
     g = s.generators.add()
     g.label = "flip around component 1"
     s.computed = True
@@ -618,13 +620,13 @@ def test_job_server_keeps_its_child_and_pipeline_between_jobs(ring_file):
 
 
 def test_loading_a_file_stops_the_job_server(blender):
-    from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.session import SESSION
 
-    server = ops.job_server().start()
+    server = SESSION.server().start()
     pid, workdir = server.process.pid, server.workdir
     assert _alive(pid)
     blender.ops.wm.read_homefile(use_empty=True)  # load_pre
-    assert not _alive(pid) and not workdir.exists() and "server" not in ops._SERVER
+    assert not _alive(pid) and not workdir.exists() and not SESSION.has_server
 
 
 def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_file):
@@ -635,6 +637,8 @@ def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_fil
     from types import SimpleNamespace
 
     from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.session import SESSION
+    from flatbundle.flatbundle_addon.source import make_spec
 
     bpy = blender
 
@@ -655,15 +659,15 @@ def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_fil
     def start(ctx):
         op = Modal()
         op._tmp = tempfile.mkdtemp(prefix="flatbundle-test-")
-        op._spec, op._name = ops.make_spec(ctx, "compute", op._tmp)
-        op._runner = ops.job_server()  # as invoke() does
+        op._spec, op._name = make_spec(ctx, "compute", op._tmp)
+        op._runner = SESSION.server()  # as invoke() does
         op._runner.submit(op._spec)
         op._timer = None
         return op
 
     def run(ctx, op):
         stages = set()
-        ops._ACTIVE["op"] = op
+        SESSION.begin(op)
         for _ in range(1200):
             result = op.modal(ctx, SimpleNamespace(type="TIMER"))
             if result == {"PASS_THROUGH"}:  # the panel shows what the job does now
@@ -711,7 +715,7 @@ def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_fil
         assert not {"topology", "assembly"} & set(summary["timings"])
         check_surface_output(bpy, "ring")
         ops.cancel_active()  # as unregister does
-    assert not _alive(pid) and "server" not in ops._SERVER
+    assert not _alive(pid) and not SESSION.has_server
 
 
 class _Recorder:
@@ -743,7 +747,8 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
                                                                 monkeypatch, failure):
     import tempfile
 
-    from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon import ops, source
+    from flatbundle.flatbundle_addon.session import SESSION
 
     bpy = blender
     s = bpy.context.scene.flatbundle
@@ -756,7 +761,7 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
         def full(*_a, **_k):
             raise OSError(28, "No space left on device")
 
-        monkeypatch.setattr(ops.np, "savez", full)
+        monkeypatch.setattr(source.np, "savez", full)
     else:
         s.source, s.mesh_path = "FILE", ring_file
 
@@ -764,7 +769,7 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
             def submit(self, spec):
                 raise OSError(2, "No such file or directory: 'python'")
 
-        monkeypatch.setattr(ops, "job_server", NoChild)
+        monkeypatch.setattr(SESSION, "server", NoChild)
     temp = tmp_path / "temp"
     temp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(temp))
@@ -773,7 +778,7 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
     with bpy.context.temp_override(**view3d_override(bpy)):
         assert op.invoke(bpy.context, None) == {"CANCELLED"}
     assert op.reports[-1][0] == "ERROR" and "\n" not in op.reports[-1][1]
-    assert list(temp.iterdir()) == [] and not ops._ACTIVE
+    assert list(temp.iterdir()) == [] and SESSION.active is None
     assert s.status == op.reports[-1][1]
 
 
@@ -783,6 +788,8 @@ def test_an_exception_in_modal_ends_the_running_state(blender, ring_file, monkey
     from types import SimpleNamespace
 
     from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.session import SESSION
+    from flatbundle.flatbundle_addon.source import make_spec
 
     bpy = blender
     s = bpy.context.scene.flatbundle
@@ -793,10 +800,10 @@ def test_an_exception_in_modal_ends_the_running_state(blender, ring_file, monkey
         import tempfile
 
         op._tmp = tempfile.mkdtemp(prefix="flatbundle-test-")
-        op._spec, op._name = ops.make_spec(ctx, "compute", op._tmp)
-        op._runner, op._timer = ops.job_server(), None
+        op._spec, op._name = make_spec(ctx, "compute", op._tmp)
+        op._runner, op._timer = SESSION.server(), None
         op._runner.submit(op._spec)
-        ops._ACTIVE["op"] = op
+        SESSION.begin(op)
         assert not bpy.ops.flatbundle.compute.poll()  # "already running"
 
         def broken():
@@ -805,11 +812,11 @@ def test_an_exception_in_modal_ends_the_running_state(blender, ring_file, monkey
         monkeypatch.setattr(op._runner, "poll", broken)
         assert op.modal(ctx, SimpleNamespace(type="TIMER")) == {"CANCELLED"}
         assert op.reports[-1][0] == "ERROR" and "Internal error" in op.reports[-1][1]
-        assert not ops._ACTIVE and not os.path.exists(op._tmp)
+        assert SESSION.active is None and not os.path.exists(op._tmp)
         assert bpy.ops.flatbundle.compute.poll()
         monkeypatch.undo()
         assert op._runner.done and not op._runner.running
-    ops.stop_server()
+    SESSION.stop_server()
 
 
 def test_an_error_clears_the_previous_result(blender, ring_file, ball_file):
@@ -1529,7 +1536,7 @@ def test_the_job_spec_is_pinned(blender, ring_file, tmp_path, case, action):
     """The spec for the same settings is the same JSON, byte for byte."""
     import json
 
-    from flatbundle.flatbundle_addon.ops import make_spec
+    from flatbundle.flatbundle_addon.source import make_spec
 
     bpy = blender
     _pinned_settings(bpy, case, ring_file)
