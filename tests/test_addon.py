@@ -129,10 +129,10 @@ def draw_panel(bpy) -> list:
 
 def test_register_unregister_leaves_nothing(bpy_module):
     import flatbundle
-    from flatbundle.flatbundle_addon import _CLASSES, ops, props
+    from flatbundle.flatbundle_addon import ops, props, registered_classes
 
     bpy = bpy_module
-    classes = (*_CLASSES, *props.CLASSES)
+    classes = (*registered_classes(), *props.CLASSES)
     assert ops._stop_on_load in bpy.app.handlers.load_pre
     flatbundle.unregister()
     try:
@@ -1545,3 +1545,98 @@ def test_the_job_spec_is_pinned(blender, ring_file, tmp_path, case, action):
     text = json.dumps(spec).replace(str(tmp_path), "<W>").replace(
         str(Path(ring_file).parent), "<R>")
     assert text == PINNED_SPECS[case, action]
+
+
+# ---------------------------------------------------------------- session, texts, pure spec
+
+
+def test_h1_torsion_is_stored_as_orders_and_shown_from_them(blender):
+    """H_1 = Z + Z5 + Z5 (Analyze's summary: rank 1, torsion [5, 5]) is kept as the orders
+    5, 5, and the status and the panel write it from them."""
+    from flatbundle.flatbundle_addon.results import apply_result
+    from flatbundle.flatbundle_addon.texts import h1_text
+
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.preset = "PRESET", "trefoil"
+    summary = {"topology": {"h1": {"rank": 1, "torsion": [5, 5]}}, "generators": [],
+               "mesh": {"tets": 7}}
+    msg = apply_result(bpy.context, "trefoil", {"action": "analyze", "phases": None}, summary,
+                       {})
+    assert [t.value for t in s.h1_torsion] == [5, 5]
+    assert msg == "H1 = Z + Z5 + Z5: no loop to flip around, only the trivial bundle."
+    labels = [e[1] for e in draw_panel(bpy) if e[0] == "label"]
+    assert "H1 = Z + Z5 + Z5   (7 tetrahedra)" in labels, labels
+    assert (h1_text(0, [2, 4]), h1_text(5, []), h1_text(0, ())) == ("Z2 + Z4", "Z^5", "0")
+
+
+def test_a_failed_preset_read_is_not_kept(blender, monkeypatch):
+    """A preset that cannot be read for a moment (here: load_preset raises) hides the display
+    options only while it cannot: the next redraw reads it again and offers the tube and the
+    box of this knot complement."""
+    from flatbundle.core.app import presets
+
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.preset = "PRESET", "knot-5-2"
+
+    def unreadable(name):
+        raise presets.PresetError(f"{name} is being written")
+
+    monkeypatch.setattr(presets, "load_preset", unreadable)
+    assert ("prop", "show_tube") not in draw_panel(bpy)
+    monkeypatch.undo()
+    log = draw_panel(bpy)
+    assert ("prop", "show_tube") in log and ("prop", "show_box") in log
+
+
+def test_the_preset_list_follows_the_presets_folder(blender, monkeypatch, tmp_path):
+    """The Preset menu lists the presets folder as it is now: a preset added while Blender
+    runs appears at the next redraw; back in the real folder, its presets are listed again."""
+    import shutil
+
+    from flatbundle.core.app import presets
+    from flatbundle.flatbundle_addon.props import preset_items
+
+    real, folder = [item[0] for item in preset_items()], presets.PRESET_DIR
+    for name in ("trefoil", "hopf-link"):
+        shutil.copy(folder / f"{name}.toml", tmp_path)
+    monkeypatch.setattr(presets, "PRESET_DIR", tmp_path)
+    assert [item[0] for item in preset_items()] == ["hopf-link", "trefoil"]
+    shutil.copy(folder / "knot-5-2.toml", tmp_path)
+    assert [item[0] for item in preset_items()] == ["hopf-link", "knot-5-2", "trefoil"]
+    monkeypatch.undo()
+    assert [item[0] for item in preset_items()] == real and "knot-5-2" in real
+
+
+def test_the_spec_and_the_texts_need_no_blender():
+    """The settings -> job spec module and the texts run in plain Python (bpy cannot be
+    imported here): a settings stand-in gives the same spec as the panel's settings."""
+    import subprocess
+    import sys
+
+    import flatbundle
+
+    code = """if True:
+        import json, sys
+        sys.modules["bpy"] = None  # import bpy fails
+        from types import SimpleNamespace as NS
+        from flatbundle.flatbundle_addon import session, spec, texts
+        s = NS(order="1", k=8, eigen=0, domain="BOX", resolve_crossings=True, analyzed=False,
+               analyzed_source="", generators=[], show_cut=False, cut_phi=0.5,
+               show_cocycle=False, use_phases=False, phases=[], use_preset_resolution=True,
+               resolution="preview", edge_length=0.05, source="PRESET")
+        print(json.dumps(spec.job_spec(s, "analyze", "trefoil",
+                                       {"kind": "preset", "name": "trefoil"})))
+        print(texts.h1_text(1, [5, 5]), session.SESSION.active)
+        print(sorted(m for m in ("bpy", "scipy") if sys.modules.get(m)))
+    """
+    root = str(Path(flatbundle.__file__).parent.parent)
+    env = {**os.environ,
+           "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == PINNED_SPECS["preset-own-resolution", "analyze"]
+    assert lines[1:] == ["Z + Z5 + Z5 None", "[]"]
