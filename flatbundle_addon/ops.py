@@ -23,7 +23,14 @@ from .results import apply_result, clear_results
 from .runner import OPERATOR_PREFIX, clean_stale_dirs, overall_fraction
 from .session import SESSION
 from .source import make_spec, run_problem
-from .texts import CANCELLED, cache_cleared, cache_description, error_text, status_bar
+from .texts import (
+    CANCELLED,
+    cache_cleared,
+    cache_description,
+    error_text,
+    panel_words,
+    status_bar,
+)
 
 #: prefix of the operators' temporary directories (with this process's pid, so a killed
 #: Blender's are found and removed: runner.clean_stale_dirs)
@@ -176,8 +183,8 @@ class _FlatBundleJob:
         if runner.cancelled:  # the child was stopped (add-on unregistered, file loaded)
             self._finish(context)
             return self._cancelled(context)
-        if runner.error:
-            err = runner.error
+        if runner.error:  # the child's one sentence, in the panel's words
+            err = panel_words(runner.error)
             self._finish(context)
             return self._fail(context, err)
         summary, arrays = runner.result()

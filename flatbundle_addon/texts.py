@@ -5,6 +5,7 @@ the nodal curves' topology, the job's errors. No ``bpy``: the values are handed 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -72,7 +73,8 @@ def _sentence(note: Any) -> str:
 
 def compute_notes(summary: dict, made: Sequence[str]) -> list[str]:
     """The sentences after the result: the harmonic cut's and the cocycle's topology (when
-    they were added), the core's notes (why the cut was skipped, ...), the eigenvalue note."""
+    they were added), the core's notes (why the cut was skipped, ...) and the eigenvalue note
+    in the panel's words (:func:`panel_words`)."""
     notes = []
     if "cut" in made:
         cut = summary.get("cut") or {}
@@ -83,9 +85,9 @@ def compute_notes(summary: dict, made: Sequence[str]) -> list[str]:
         coc = summary.get("cocycle") or {}
         notes.append(f"Cocycle: {coc.get('triangles', '?')} triangles, Euler characteristic "
                      f"{coc.get('euler_characteristic', '?')}.")
-    notes += [str(n) for n in summary.get("notes") or []]
+    notes += [panel_words(str(n)) for n in summary.get("notes") or []]
     if summary.get("eigenvalue_note"):
-        notes.append(_sentence(summary["eigenvalue_note"]))
+        notes.append(_sentence(panel_words(str(summary["eigenvalue_note"]))))
     return notes
 
 
@@ -115,13 +117,39 @@ def compute_status(summary: dict, made: Sequence[str]) -> str:
     return " ".join([msg, *compute_notes(summary, made)])
 
 
+#: the core's command-line options and the panel control that sets the same value (its label
+#: as the panel shows it); a class chosen by ``--flip`` or ``--holonomy`` is the Flip toggles
+CONTROLS = {"k": "Eigenfunctions", "eigen": "Surface from eigenfunction", "domain": "Domain",
+            "resolution": "Resolution", "crossings": "Resolve Crossings",
+            "tube-radius": "Tube Radius", "phi": "Cut Level", "phases": "U(1) Phases",
+            "order": "Accuracy", "flip": "Flip", "holonomy": "Flip"}
+_OPTION = re.compile(r"--([a-z][a-z0-9-]*)")
+_FLIPS = re.compile(r"--flip\s*/\s*--holonomy|--holonomy\s*/\s*--flip")
+
+
+def panel_words(message: str) -> str:
+    """``message`` with every command-line option named as the panel names it: an option with
+    a control (:data:`CONTROLS`) becomes that control's label in quotes ('raise --k' ->
+    'raise "Eigenfunctions"'), any other becomes 'the <option>' ('--solver x' -> 'the solver
+    x'); the value after ``--crossings`` goes (the control is a toggle)."""
+    message = _FLIPS.sub("--flip", message)
+    message = re.sub(r"--crossings (resolve|raw)\b", "--crossings", message)
+
+    def name(m: re.Match) -> str:
+        option = m.group(1)
+        return f'"{CONTROLS[option]}"' if option in CONTROLS else f"the {option}"
+
+    return _OPTION.sub(name, message)
+
+
 def error_text(exc: BaseException, starting: bool = False) -> str:
-    """One sentence for the user from an exception of the job (or of starting its child)."""
+    """One sentence for the user from an exception of the job (or of starting its child),
+    in the panel's words (:func:`panel_words`)."""
     from ..core.app.job import JobError
     from .spec import SourceError
 
     if isinstance(exc, SourceError | JobError):
-        return str(exc)
+        return panel_words(str(exc))
     if isinstance(exc, ImportError):
         return f"The flatbundle core is incomplete here ({exc})."
     if isinstance(exc, MemoryError):

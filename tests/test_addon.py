@@ -1640,3 +1640,51 @@ def test_the_spec_and_the_texts_need_no_blender():
     lines = out.stdout.strip().splitlines()
     assert lines[0] == PINNED_SPECS["preset-own-resolution", "analyze"]
     assert lines[1:] == ["Z + Z5 + Z5 None", "[]"]
+
+
+def test_core_errors_are_said_in_the_panels_words():
+    """An error the core words for its command line names the panel's control instead (or,
+    without one, the option as plain words): no '--' reaches the panel."""
+    from flatbundle.flatbundle_addon.texts import panel_words
+
+    cases = {
+        "eigenfunction 0 of the trivial bundle is constant (on each connected piece) and has no "
+        "zero set: choose a nontrivial class (--flip / --holonomy) or a higher --eigen":
+        'eigenfunction 0 of the trivial bundle is constant (on each connected piece) and has no '
+        'zero set: choose a nontrivial class ("Flip") or a higher "Surface from eigenfunction"',
+        "raise --k": 'raise "Eigenfunctions"',
+        "use --domain box or ball": 'use "Domain" box or ball',
+        "no near-crossing; --crossings resolve decides": 'no near-crossing; "Resolve Crossings" '
+                                                         "decides",
+        "solver stalled; use --solver cvxopt-cholmod": "solver stalled; use the solver "
+                                                       "cvxopt-cholmod",
+        "a --phases / --roots character": 'a "U(1) Phases" / the roots character',
+        "x --k-means y --kk": "x the k-means y the kk",  # a whole option, not a prefix
+    }
+    for message, said in cases.items():
+        assert panel_words(message) == said
+        assert "--" not in said
+
+
+def test_the_controls_named_in_errors_are_the_panels_own(blender):
+    """Each label the error texts use for an option is a property's name or a panel label."""
+    from flatbundle.flatbundle_addon import props
+    from flatbundle.flatbundle_addon.texts import CONTROLS
+
+    names = {p.name for cls in props.CLASSES for p in cls.bl_rna.properties}
+    names |= {e[1] for e in draw_panel(blender) if e[0] == "label"}
+    assert set(CONTROLS.values()) <= names, set(CONTROLS.values()) - names
+
+
+def test_an_error_from_the_core_names_no_option(blender, ring_file):
+    """Compute of the trivial class (every Flip off) on eigenfunction 0: the core's error
+    names its command-line options; the panel says it with its own controls."""
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.mesh_path, s.k = "FILE", ring_file, 4
+    assert bpy.ops.flatbundle.analyze() == {"FINISHED"} and len(s.generators) == 1
+    s.generators[0].flip = False
+    result, err = run_op(bpy, "compute")
+    assert result is None and "constant" in s.status, s.status
+    assert "--" not in s.status and "--" not in err
+    assert '"Flip"' in s.status and '"Surface from eigenfunction"' in s.status
