@@ -82,6 +82,10 @@ class _FlatBundleJob:
                 return self._cancelled(context)
             except (Exception, SystemExit) as exc:  # bad input or a bug: one report, no exit
                 return self._fail(context, error_text(exc))
+        return self._succeed(context, name, spec, summary, arrays)
+
+    def _succeed(self, context, name, spec, summary, arrays) -> set[str]:
+        """The results into the scene (:func:`.results.apply_result`) as one undo step."""
         self._undo_step(before=True)
         self.report({"INFO"}, apply_result(context, name, spec, summary, arrays))
         self._undo_step()
@@ -189,10 +193,7 @@ class _FlatBundleJob:
             return self._fail(context, err)
         summary, arrays = runner.result()
         self._finish(context)
-        self._undo_step(before=True)
-        self.report({"INFO"}, apply_result(context, self._name, self._spec, summary, arrays))
-        self._undo_step()
-        return {"FINISHED"}
+        return self._succeed(context, self._name, self._spec, summary, arrays)
 
     def cancel(self, context):
         if getattr(self, "_runner", None) is not None:
