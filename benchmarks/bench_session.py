@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _runner_module():
-    """The add-on's flatbundle_addon/runner.py (the package imports bpy: the development
-    environment has it)."""
+    """The add-on's flatbundle_addon/runner.py (bpy-free: importing the add-on package
+    imports no bpy)."""
     from flatbundle.flatbundle_addon import runner
 
     return runner
