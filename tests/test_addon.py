@@ -1688,3 +1688,24 @@ def test_an_error_from_the_core_names_no_option(blender, ring_file):
     assert result is None and "constant" in s.status, s.status
     assert "--" not in s.status and "--" not in err
     assert '"Flip"' in s.status and '"Surface from eigenfunction"' in s.status
+
+
+def test_the_addon_modules_import_in_no_circle():
+    """The add-on's modules import each other (at module level or inside a function) in no
+    circle: each one's imports can be put in an order (ops -> results -> panel -> ops was one)."""
+    import ast
+
+    import flatbundle
+
+    folder = Path(flatbundle.__file__).parent / "flatbundle_addon"
+    graph = {}
+    for path in folder.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        graph[path.stem] = {node.module.split(".")[0] for node in ast.walk(tree)
+                            if isinstance(node, ast.ImportFrom) and node.level == 1
+                            and node.module} - {path.stem}
+    done: set[str] = set()
+    while len(done) < len(graph):
+        ready = {m for m, deps in graph.items() if m not in done and deps <= done | {"__init__"}}
+        assert ready, {m: graph[m] - done for m in graph if m not in done}
+        done |= ready
