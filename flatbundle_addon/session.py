@@ -58,6 +58,9 @@ class Session:
         self._server: JobServer | None = None
         self._presets_state: tuple | None = None
         self._items: list[Item] = []
+        #: item lists handed out before the presets changed: Blender may still hold their
+        #: strings, so they stay referenced for the session's life
+        self._retired: list[list[Item]] = []
         self._shapes: dict[str, Shape] = {}
         self._open: tuple[tuple, str | None] | None = None
 
@@ -96,23 +99,24 @@ class Session:
         """Drop the preset entries when the presets folder changed since they were read."""
         state = presets_state()
         if state != self._presets_state:
+            if self._items:
+                self._retired.append(self._items)
             self._presets_state, self._items, self._shapes = state, [], {}
 
     def preset_items(self) -> list[Item]:
-        """Enum items (name, name, description) of the installed presets, or one "NONE"
-        item; the list is kept referenced until the presets change (Blender needs stable
-        strings)."""
+        """Enum items (name, name, description) of the installed presets, read again when
+        the presets change (every list handed out stays referenced: Blender needs stable
+        strings); one "NONE" item while none can be read (not remembered either)."""
         self._check_presets()
         if not self._items:
             try:
                 from ..core.app.presets import list_presets
 
-                items = [(p.name, p.name, p.description or f"Preset {p.name}")
-                         for p in list_presets()]
+                self._items = [(p.name, p.name, p.description or f"Preset {p.name}")
+                               for p in list_presets()]
             except Exception:  # presets unavailable: the panel says so
-                items = []
-            self._items = items or NO_PRESETS
-        return self._items
+                self._items = []
+        return self._items or NO_PRESETS
 
     def preset_shape(self, name: str) -> Shape:
         """(domain type, container) of a preset: ("link-complement", "box" | "ball"),
@@ -149,6 +153,8 @@ class Session:
         op, self.active = self.active, None
         if op is not None:
             op.discard()
+        if self._items:
+            self._retired.append(self._items)
         self._presets_state, self._items, self._shapes, self._open = None, [], {}, None
 
 

@@ -1709,3 +1709,24 @@ def test_the_addon_modules_import_in_no_circle():
         ready = {m for m, deps in graph.items() if m not in done and deps <= done | {"__init__"}}
         assert ready, {m: graph[m] - done for m in graph if m not in done}
         done |= ready
+
+
+def test_a_failed_preset_listing_is_not_kept(blender, monkeypatch, tmp_path):
+    """While the presets cannot be listed the menu says "(no presets)"; the next redraw after
+    the listing works again shows them (the failure is not remembered)."""
+    import shutil
+
+    from flatbundle.core.app import presets
+    from flatbundle.flatbundle_addon.props import preset_items
+
+    shutil.copy(presets.PRESET_DIR / "trefoil.toml", tmp_path)
+    monkeypatch.setattr(presets, "PRESET_DIR", tmp_path)
+    listing = presets.list_presets
+
+    def broken(directory=None):
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(presets, "list_presets", broken)
+    assert [item[0] for item in preset_items()] == ["NONE"]
+    monkeypatch.setattr(presets, "list_presets", listing)
+    assert [item[0] for item in preset_items()] == ["trefoil"]

@@ -83,13 +83,15 @@ surface = {key: getattr(s, key) for key in
            ("euler_characteristic", "boundary_loops", "components", "orientable")}
 preset_mesher = s.mesher
 # the persistent child that invoke() uses in the UI, on the same preset (mesh from the cache)
+addon = ops_mod.__name__.rsplit(".", 1)[0]
+session = sys.modules[addon + ".session"].SESSION
 with tempfile.TemporaryDirectory() as tmp:
-    spec, _ = ops_mod.make_spec(bpy.context, "compute", tmp)
-server = ops_mod.job_server()
+    spec, _ = sys.modules[addon + ".source"].make_spec(bpy.context, "compute", tmp)
+server = session.server()
 server.submit(spec)
 server.wait(240)
 child = server.result()[0] if server.error is None else None
-ops_mod.stop_server()
+session.stop_server()
 # a user's mesh object: a clean surface takes the fast path (gmsh) in this process
 bpy.ops.mesh.primitive_torus_add(major_segments=24, minor_segments=8, minor_radius=0.3)
 s.source, s.domain = "OBJECT", "SOLID"
