@@ -34,10 +34,11 @@ def analysis_status(rank: int, torsion: Sequence[int], loops: int) -> str:
 
 
 def mesher_text(mesh: dict) -> str:
-    """Which mesher made the mesh and why ('gmsh: ...'), or '' when the summary says none."""
+    """Which mesher made the mesh and why ('gmsh: ...', the core's reason in the panel's
+    words: :func:`panel_words`), or '' when the summary says none."""
     if not mesh.get("mesher"):
         return ""
-    return f"{mesh['mesher']}: {mesh.get('mesher_reason', '')}".rstrip(": ")
+    return panel_words(f"{mesh['mesher']}: {mesh.get('mesher_reason', '')}".rstrip(": "))
 
 
 def eigenvalue_label(index: int, value: float, chosen: int) -> str:

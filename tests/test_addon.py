@@ -1645,7 +1645,7 @@ def test_the_spec_and_the_texts_need_no_blender():
 def test_core_errors_are_said_in_the_panels_words():
     """An error the core words for its command line names the panel's control instead (or,
     without one, the option as plain words): no '--' reaches the panel."""
-    from flatbundle.flatbundle_addon.texts import panel_words
+    from flatbundle.flatbundle_addon.texts import mesher_text, panel_words
 
     cases = {
         "eigenfunction 0 of the trivial bundle is constant (on each connected piece) and has no "
@@ -1664,6 +1664,8 @@ def test_core_errors_are_said_in_the_panels_words():
     for message, said in cases.items():
         assert panel_words(message) == said
         assert "--" not in said
+    assert mesher_text({"mesher": "fTetWild", "mesher_reason": "gmsh failed; use --mesher "
+                        "gmsh"}) == "fTetWild: gmsh failed; use the mesher gmsh"
 
 
 def test_the_controls_named_in_errors_are_the_panels_own(blender):
