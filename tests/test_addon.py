@@ -129,10 +129,10 @@ def draw_panel(bpy) -> list:
 
 def test_register_unregister_leaves_nothing(bpy_module):
     import flatbundle
-    from flatbundle.flatbundle_addon import _CLASSES, ops, props
+    from flatbundle.flatbundle_addon import ops, props, registered_classes
 
     bpy = bpy_module
-    classes = (*_CLASSES, *props.CLASSES)
+    classes = (*registered_classes(), *props.CLASSES)
     assert ops._stop_on_load in bpy.app.handlers.load_pre
     flatbundle.unregister()
     try:
@@ -203,13 +203,15 @@ def test_panel_draws_in_every_state(blender, ring_file):
 
     # after an analysis with no Z2 generator: Compute is disabled and says why
     s.analyzed, s.analyzed_source = True, "ring"
-    s.h1_rank, s.h1_torsion = 0, ""
+    s.h1_rank = 0
+    s.h1_torsion.clear()
     log = draw_panel(bpy)
     assert ops_enabled(log)["flatbundle.compute"] is False
     assert any("no nontrivial real bundle" in e[1] for e in log if e[0] == "label")
 
     # with generators, torsion and a finished Compute
-    s.h1_rank, s.h1_torsion = 1, "Z2"
+    s.h1_rank = 1
+    s.h1_torsion.add().value = 2
     g = s.generators.add()
     g.label = "flip around component 1"
     s.computed = True
@@ -618,13 +620,13 @@ def test_job_server_keeps_its_child_and_pipeline_between_jobs(ring_file):
 
 
 def test_loading_a_file_stops_the_job_server(blender):
-    from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.session import SESSION
 
-    server = ops.job_server().start()
+    server = SESSION.server().start()
     pid, workdir = server.process.pid, server.workdir
     assert _alive(pid)
     blender.ops.wm.read_homefile(use_empty=True)  # load_pre
-    assert not _alive(pid) and not workdir.exists() and "server" not in ops._SERVER
+    assert not _alive(pid) and not workdir.exists() and not SESSION.has_server
 
 
 def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_file):
@@ -635,6 +637,8 @@ def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_fil
     from types import SimpleNamespace
 
     from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.session import SESSION
+    from flatbundle.flatbundle_addon.source import make_spec
 
     bpy = blender
 
@@ -655,15 +659,15 @@ def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_fil
     def start(ctx):
         op = Modal()
         op._tmp = tempfile.mkdtemp(prefix="flatbundle-test-")
-        op._spec, op._name = ops.make_spec(ctx, "compute", op._tmp)
-        op._runner = ops.job_server()  # as invoke() does
+        op._spec, op._name = make_spec(ctx, "compute", op._tmp)
+        op._runner = SESSION.server()  # as invoke() does
         op._runner.submit(op._spec)
         op._timer = None
         return op
 
     def run(ctx, op):
         stages = set()
-        ops._ACTIVE["op"] = op
+        SESSION.begin(op)
         for _ in range(1200):
             result = op.modal(ctx, SimpleNamespace(type="TIMER"))
             if result == {"PASS_THROUGH"}:  # the panel shows what the job does now
@@ -711,7 +715,7 @@ def test_modal_path_polls_the_child_and_adds_output_or_cancels(blender, ring_fil
         assert not {"topology", "assembly"} & set(summary["timings"])
         check_surface_output(bpy, "ring")
         ops.cancel_active()  # as unregister does
-    assert not _alive(pid) and "server" not in ops._SERVER
+    assert not _alive(pid) and not SESSION.has_server
 
 
 class _Recorder:
@@ -743,7 +747,8 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
                                                                 monkeypatch, failure):
     import tempfile
 
-    from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon import ops, source
+    from flatbundle.flatbundle_addon.session import SESSION
 
     bpy = blender
     s = bpy.context.scene.flatbundle
@@ -756,7 +761,7 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
         def full(*_a, **_k):
             raise OSError(28, "No space left on device")
 
-        monkeypatch.setattr(ops.np, "savez", full)
+        monkeypatch.setattr(source.np, "savez", full)
     else:
         s.source, s.mesh_path = "FILE", ring_file
 
@@ -764,7 +769,7 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
             def submit(self, spec):
                 raise OSError(2, "No such file or directory: 'python'")
 
-        monkeypatch.setattr(ops, "job_server", NoChild)
+        monkeypatch.setattr(SESSION, "server", NoChild)
     temp = tmp_path / "temp"
     temp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(temp))
@@ -773,7 +778,7 @@ def test_invoke_failures_leave_no_temp_dir_and_no_running_state(blender, ring_fi
     with bpy.context.temp_override(**view3d_override(bpy)):
         assert op.invoke(bpy.context, None) == {"CANCELLED"}
     assert op.reports[-1][0] == "ERROR" and "\n" not in op.reports[-1][1]
-    assert list(temp.iterdir()) == [] and not ops._ACTIVE
+    assert list(temp.iterdir()) == [] and SESSION.active is None
     assert s.status == op.reports[-1][1]
 
 
@@ -783,6 +788,8 @@ def test_an_exception_in_modal_ends_the_running_state(blender, ring_file, monkey
     from types import SimpleNamespace
 
     from flatbundle.flatbundle_addon import ops
+    from flatbundle.flatbundle_addon.session import SESSION
+    from flatbundle.flatbundle_addon.source import make_spec
 
     bpy = blender
     s = bpy.context.scene.flatbundle
@@ -793,10 +800,10 @@ def test_an_exception_in_modal_ends_the_running_state(blender, ring_file, monkey
         import tempfile
 
         op._tmp = tempfile.mkdtemp(prefix="flatbundle-test-")
-        op._spec, op._name = ops.make_spec(ctx, "compute", op._tmp)
-        op._runner, op._timer = ops.job_server(), None
+        op._spec, op._name = make_spec(ctx, "compute", op._tmp)
+        op._runner, op._timer = SESSION.server(), None
         op._runner.submit(op._spec)
-        ops._ACTIVE["op"] = op
+        SESSION.begin(op)
         assert not bpy.ops.flatbundle.compute.poll()  # "already running"
 
         def broken():
@@ -805,11 +812,11 @@ def test_an_exception_in_modal_ends_the_running_state(blender, ring_file, monkey
         monkeypatch.setattr(op._runner, "poll", broken)
         assert op.modal(ctx, SimpleNamespace(type="TIMER")) == {"CANCELLED"}
         assert op.reports[-1][0] == "ERROR" and "Internal error" in op.reports[-1][1]
-        assert not ops._ACTIVE and not os.path.exists(op._tmp)
+        assert SESSION.active is None and not os.path.exists(op._tmp)
         assert bpy.ops.flatbundle.compute.poll()
         monkeypatch.undo()
         assert op._runner.done and not op._runner.running
-    ops.stop_server()
+    SESSION.stop_server()
 
 
 def test_an_error_clears_the_previous_result(blender, ring_file, ball_file):
@@ -1433,3 +1440,295 @@ def test_registering_imports_no_core():
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+
+
+# ---------------------------------------------------------------- the job spec, pinned
+
+
+def _pinned_settings(bpy, case: str, ring_file: str) -> None:
+    """The panel settings (and scene) of one pinned case."""
+    s = bpy.context.scene.flatbundle
+    if case == "preset-own-resolution":
+        s.source, s.preset = "PRESET", "trefoil"
+    elif case == "preset-custom":
+        s.source, s.preset, s.use_preset_resolution = "PRESET", "trefoil", False
+        s.resolution, s.edge_length, s.resolve_crossings = "custom", 0.08, False
+        s.show_cut, s.cut_phi, s.show_cocycle = True, 0.25, True
+    elif case == "file-flips-phases":
+        s.source, s.mesh_path, s.order, s.k, s.eigen = "FILE", ring_file, "2", 6, 2
+        s.analyzed, s.analyzed_source = True, "ring"
+        for flip in (True, False):
+            s.generators.add().flip = flip
+        s.phases.add().value = 0.3
+        s.use_phases = True
+    elif case == "object-solid":
+        bpy.ops.mesh.primitive_cube_add()
+        s.source, s.domain, s.resolution = "OBJECT", "SOLID", "coarse"
+    else:  # "curve-ball-adaptive"
+        trefoil_curve(bpy, bevel=0.0)
+        s.source, s.domain, s.resolution, s.tube_radius = "OBJECT", "BALL", "adaptive", 0.05
+
+
+#: the job spec JSON the add-on sends (issue 22: it stays byte-for-byte the same); <W> is the
+#: operator's folder, <R> the ring file's
+PINNED_SPECS = {
+    ('preset-own-resolution', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": null}',
+    ('preset-custom', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "raw", "holonomy": null, "cut": false, "cut_phi": 0.25, '
+        '"cocycle": false, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": {"edge_length_fac": 0.07999999821186066, "optimize": true, '
+        '"num_opt_iter": 5, "stop_energy": 20.0}}',
+    ('file-flips-phases', 'analyze'):
+        '{"action": "analyze", "order": 2, "k": 6, "eigen": 2, "domain": "box", '
+        '"crossings": "resolve", "holonomy": [1, 0], "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "mesh", '
+        '"path": "<R>/ring.npz", "name": "ring"}}',
+    ('object-solid', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 10, "eigen": 0, "domain": "solid", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "surface", '
+        '"path": "<W>/surface.npz", "name": "Cube"}, "resolution": "coarse"}',
+    ('curve-ball-adaptive', 'analyze'):
+        '{"action": "analyze", "order": 1, "k": 10, "eigen": 0, "domain": "ball", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "curves", '
+        '"path": "<W>/curves.npz", "name": "Trefoil", "tube_radius": 0.47757581548635036, '
+        '"names": ["Trefoil"]}, "resolution": "adaptive"}',
+    ('preset-own-resolution', 'compute'):
+        '{"action": "compute", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": null}',
+    ('preset-custom', 'compute'):
+        '{"action": "compute", "order": 1, "k": 8, "eigen": 0, "domain": "box", '
+        '"crossings": "raw", "holonomy": null, "cut": true, "cut_phi": 0.25, '
+        '"cocycle": true, "phases": null, "source": {"kind": "preset", "name": "trefoil"}, '
+        '"resolution": {"edge_length_fac": 0.07999999821186066, "optimize": true, '
+        '"num_opt_iter": 5, "stop_energy": 20.0}}',
+    ('file-flips-phases', 'compute'):
+        '{"action": "compute", "order": 2, "k": 6, "eigen": 2, "domain": "box", '
+        '"crossings": "resolve", "holonomy": [1, 0], "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": [0.30000001192092896], "source": {"kind": "mesh", '
+        '"path": "<R>/ring.npz", "name": "ring"}}',
+    ('object-solid', 'compute'):
+        '{"action": "compute", "order": 1, "k": 10, "eigen": 0, "domain": "solid", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "surface", '
+        '"path": "<W>/surface.npz", "name": "Cube"}, "resolution": "coarse"}',
+    ('curve-ball-adaptive', 'compute'):
+        '{"action": "compute", "order": 1, "k": 10, "eigen": 0, "domain": "ball", '
+        '"crossings": "resolve", "holonomy": null, "cut": false, "cut_phi": 0.5, '
+        '"cocycle": false, "phases": null, "source": {"kind": "curves", '
+        '"path": "<W>/curves.npz", "name": "Trefoil", "tube_radius": 0.47757581548635036, '
+        '"names": ["Trefoil"]}, "resolution": "adaptive"}',
+}
+
+
+@pytest.mark.parametrize("case", ["preset-own-resolution", "preset-custom", "file-flips-phases",
+                                  "object-solid", "curve-ball-adaptive"])
+@pytest.mark.parametrize("action", ["analyze", "compute"])
+def test_the_job_spec_is_pinned(blender, ring_file, tmp_path, case, action):
+    """The spec for the same settings is the same JSON, byte for byte."""
+    import json
+
+    from flatbundle.flatbundle_addon.source import make_spec
+
+    bpy = blender
+    _pinned_settings(bpy, case, ring_file)
+    with bpy.context.temp_override(**view3d_override(bpy)):
+        spec, _name = make_spec(bpy.context, action, str(tmp_path))
+    text = json.dumps(spec).replace(str(tmp_path), "<W>").replace(
+        str(Path(ring_file).parent), "<R>")
+    assert text == PINNED_SPECS[case, action]
+
+
+# ---------------------------------------------------------------- session, texts, pure spec
+
+
+def test_h1_torsion_is_stored_as_orders_and_shown_from_them(blender):
+    """H_1 = Z + Z5 + Z5 (Analyze's summary: rank 1, torsion [5, 5]) is kept as the orders
+    5, 5, and the status and the panel write it from them."""
+    from flatbundle.flatbundle_addon.results import apply_result
+    from flatbundle.flatbundle_addon.texts import h1_text
+
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.preset = "PRESET", "trefoil"
+    summary = {"topology": {"h1": {"rank": 1, "torsion": [5, 5]}}, "generators": [],
+               "mesh": {"tets": 7}}
+    msg = apply_result(bpy.context, "trefoil", {"action": "analyze", "phases": None}, summary,
+                       {})
+    assert [t.value for t in s.h1_torsion] == [5, 5]
+    assert msg == "H1 = Z + Z5 + Z5: no loop to flip around, only the trivial bundle."
+    labels = [e[1] for e in draw_panel(bpy) if e[0] == "label"]
+    assert "H1 = Z + Z5 + Z5   (7 tetrahedra)" in labels, labels
+    assert (h1_text(0, [2, 4]), h1_text(5, []), h1_text(0, ())) == ("Z2 + Z4", "Z^5", "0")
+
+
+def test_a_failed_preset_read_is_not_kept(blender, monkeypatch):
+    """A preset that cannot be read for a moment (here: load_preset raises) hides the display
+    options only while it cannot: the next redraw reads it again and offers the tube and the
+    box of this knot complement."""
+    from flatbundle.core.app import presets
+
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.preset = "PRESET", "knot-5-2"
+
+    def unreadable(name):
+        raise presets.PresetError(f"{name} is being written")
+
+    monkeypatch.setattr(presets, "load_preset", unreadable)
+    assert ("prop", "show_tube") not in draw_panel(bpy)
+    monkeypatch.undo()
+    log = draw_panel(bpy)
+    assert ("prop", "show_tube") in log and ("prop", "show_box") in log
+
+
+def test_the_preset_list_follows_the_presets_folder(blender, monkeypatch, tmp_path):
+    """The Preset menu lists the presets folder as it is now: a preset added while Blender
+    runs appears at the next redraw; back in the real folder, its presets are listed again."""
+    import shutil
+
+    from flatbundle.core.app import presets
+    from flatbundle.flatbundle_addon.props import preset_items
+
+    real, folder = [item[0] for item in preset_items()], presets.PRESET_DIR
+    for name in ("trefoil", "hopf-link"):
+        shutil.copy(folder / f"{name}.toml", tmp_path)
+    monkeypatch.setattr(presets, "PRESET_DIR", tmp_path)
+    assert [item[0] for item in preset_items()] == ["hopf-link", "trefoil"]
+    shutil.copy(folder / "knot-5-2.toml", tmp_path)
+    assert [item[0] for item in preset_items()] == ["hopf-link", "knot-5-2", "trefoil"]
+    monkeypatch.undo()
+    assert [item[0] for item in preset_items()] == real and "knot-5-2" in real
+
+
+def test_the_spec_and_the_texts_need_no_blender():
+    """The settings -> job spec module and the texts run in plain Python (bpy cannot be
+    imported here): a settings stand-in gives the same spec as the panel's settings."""
+    import subprocess
+    import sys
+
+    import flatbundle
+
+    code = """if True:
+        import json, sys
+        sys.modules["bpy"] = None  # import bpy fails
+        from types import SimpleNamespace as NS
+        from flatbundle.flatbundle_addon import session, spec, texts
+        s = NS(order="1", k=8, eigen=0, domain="BOX", resolve_crossings=True, analyzed=False,
+               analyzed_source="", generators=[], show_cut=False, cut_phi=0.5,
+               show_cocycle=False, use_phases=False, phases=[], use_preset_resolution=True,
+               resolution="preview", edge_length=0.05, source="PRESET")
+        print(json.dumps(spec.job_spec(s, "analyze", "trefoil",
+                                       {"kind": "preset", "name": "trefoil"})))
+        print(texts.h1_text(1, [5, 5]), session.SESSION.active)
+        print(sorted(m for m in ("bpy", "scipy") if sys.modules.get(m)))
+    """
+    root = str(Path(flatbundle.__file__).parent.parent)
+    env = {**os.environ,
+           "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.strip().splitlines()
+    assert lines[0] == PINNED_SPECS["preset-own-resolution", "analyze"]
+    assert lines[1:] == ["Z + Z5 + Z5 None", "[]"]
+
+
+def test_core_errors_are_said_in_the_panels_words():
+    """An error the core words for its command line names the panel's control instead (or,
+    without one, the option as plain words): no '--' reaches the panel."""
+    from flatbundle.flatbundle_addon.texts import mesher_text, panel_words
+
+    cases = {
+        "eigenfunction 0 of the trivial bundle is constant (on each connected piece) and has no "
+        "zero set: choose a nontrivial class (--flip / --holonomy) or a higher --eigen":
+        'eigenfunction 0 of the trivial bundle is constant (on each connected piece) and has no '
+        'zero set: choose a nontrivial class ("Flip") or a higher "Surface from eigenfunction"',
+        "raise --k": 'raise "Eigenfunctions"',
+        "use --domain box or ball": 'use "Domain" box or ball',
+        "no near-crossing; --crossings resolve decides": 'no near-crossing; "Resolve Crossings" '
+                                                         "decides",
+        "solver stalled; use --solver cvxopt-cholmod": "solver stalled; use the solver "
+                                                       "cvxopt-cholmod",
+        "a --phases / --roots character": 'a "U(1) Phases" / the roots character',
+        "x --k-means y --kk": "x the k-means y the kk",  # a whole option, not a prefix
+    }
+    for message, said in cases.items():
+        assert panel_words(message) == said
+        assert "--" not in said
+    assert mesher_text({"mesher": "fTetWild", "mesher_reason": "gmsh failed; use --mesher "
+                        "gmsh"}) == "fTetWild: gmsh failed; use the mesher gmsh"
+
+
+def test_the_controls_named_in_errors_are_the_panels_own(blender):
+    """Each label the error texts use for an option is a property's name or a panel label."""
+    from flatbundle.flatbundle_addon import props
+    from flatbundle.flatbundle_addon.texts import CONTROLS
+
+    names = {p.name for cls in props.CLASSES for p in cls.bl_rna.properties}
+    names |= {e[1] for e in draw_panel(blender) if e[0] == "label"}
+    assert set(CONTROLS.values()) <= names, set(CONTROLS.values()) - names
+
+
+def test_an_error_from_the_core_names_no_option(blender, ring_file):
+    """Compute of the trivial class (every Flip off) on eigenfunction 0: the core's error
+    names its command-line options; the panel says it with its own controls."""
+    bpy = blender
+    s = bpy.context.scene.flatbundle
+    s.source, s.mesh_path, s.k = "FILE", ring_file, 4
+    assert bpy.ops.flatbundle.analyze() == {"FINISHED"} and len(s.generators) == 1
+    s.generators[0].flip = False
+    result, err = run_op(bpy, "compute")
+    assert result is None and "constant" in s.status, s.status
+    assert "--" not in s.status and "--" not in err
+    assert '"Flip"' in s.status and '"Surface from eigenfunction"' in s.status
+
+
+def test_the_addon_modules_import_in_no_circle():
+    """The add-on's modules import each other (at module level or inside a function) in no
+    circle: each one's imports can be put in an order (ops -> results -> panel -> ops was one)."""
+    import ast
+
+    import flatbundle
+
+    folder = Path(flatbundle.__file__).parent / "flatbundle_addon"
+    graph = {}
+    for path in folder.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        graph[path.stem] = {node.module.split(".")[0] for node in ast.walk(tree)
+                            if isinstance(node, ast.ImportFrom) and node.level == 1
+                            and node.module} - {path.stem}
+    done: set[str] = set()
+    while len(done) < len(graph):
+        ready = {m for m, deps in graph.items() if m not in done and deps <= done | {"__init__"}}
+        assert ready, {m: graph[m] - done for m in graph if m not in done}
+        done |= ready
+
+
+def test_a_failed_preset_listing_is_not_kept(blender, monkeypatch, tmp_path):
+    """While the presets cannot be listed the menu says "(no presets)"; the next redraw after
+    the listing works again shows them (the failure is not remembered)."""
+    import shutil
+
+    from flatbundle.core.app import presets
+    from flatbundle.flatbundle_addon.props import preset_items
+
+    shutil.copy(presets.PRESET_DIR / "trefoil.toml", tmp_path)
+    monkeypatch.setattr(presets, "PRESET_DIR", tmp_path)
+    listing = presets.list_presets
+
+    def broken(directory=None):
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(presets, "list_presets", broken)
+    assert [item[0] for item in preset_items()] == ["NONE"]
+    monkeypatch.setattr(presets, "list_presets", listing)
+    assert [item[0] for item in preset_items()] == ["trefoil"]
