@@ -165,3 +165,19 @@ def test_noise_does_not_move_the_cut_topology():
         res[name] = (out.eigenvalues[0], topo["area"])
     (l0, a0), (l1, a1) = res["solid-torus"], res["solid-torus-noisy"]
     assert abs(l1 - l0) / l0 < 0.15 and abs(a1 - a0) / a0 < 0.2
+
+
+def test_every_generator_name_in_flip_counts_when_the_basis_is_not_dual():
+    """Three loops A, B, C around two generators (γ1 flips A, C; γ2 flips B, C): the basis is
+    not dual, and ``flip=[both generator names]`` is γ1 + γ2, not γ1 alone."""
+    from flatbundle.core.stages.naming import ClassBasis
+
+    H = np.array([[1, 0, 1], [0, 1, 1]], dtype=np.uint8)
+    names = tuple(class_name(H, list(r), ["A", "B", "C"]) for r in np.eye(2, dtype=int))
+    basis = ClassBasis(np.zeros((2, 5), np.uint8), names, ("A", "B", "C"), ((), (), ()), H,
+                       False)
+    assert names == ("flip around A, C", "flip around B, C")
+    assert basis.vector(flip=list(names)) == (1, 1)
+    assert basis.vector(flip=[names[1]]) == (0, 1)
+    assert basis.vector(flip=[names[0], "A", "B"]) == (0, 1)  # γ1 + (flip A, B) = γ1 + γ1 + γ2
+    assert basis.name_of(basis.vector(flip=list(names))) == "flip around A, B"

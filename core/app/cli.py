@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..errors import FIELDS
 from ..mesh.tetmesh import MeshError
 from ..progress import Cancelled
 from .mpi_ranks import error_line, on_ranks
@@ -141,6 +142,8 @@ STAGE_KEYS = ("load", "topology", "bundle", "assembly", "factorization", "eigens
               "crossings")
 #: the errors a command reports as one line (RuntimeError: a solver that did not converge)
 REPORTED = (MeshError, UsageError, ValueError, OSError, RuntimeError)
+#: how this front end names the core's settings (:data:`..errors.FIELDS`) in its error lines
+FLAGS = {name: f"--{name}" for name in FIELDS}
 
 
 def stage_timings(pipe: Any, load_seconds: float) -> dict:
@@ -479,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # usage errors (one line, code 2) and --help (code 0)
         return int(exc.code or 0)
     if str(getattr(args, "solver", "")).startswith("slepc"):  # maybe one of several MPI ranks
-        return on_ranks(args, lambda: _serve(args), (*REPORTED, MemoryError))
+        return on_ranks(args, lambda: _serve(args), (*REPORTED, MemoryError), FLAGS)
     return _serve(args)
 
 
@@ -499,7 +502,7 @@ def _serve(args: argparse.Namespace) -> int:
         if isinstance(exc, Cancelled):
             print("flatbundle: cancelled", file=sys.stderr)
             return 130
-        msg = error_line(exc)
+        msg = error_line(exc, FLAGS)
         detail = getattr(exc, "detail", "") or getattr(exc.__cause__, "detail", "")
         if detail and getattr(args, "verbose", False):
             msg += f" [{detail}]"

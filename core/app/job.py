@@ -2,8 +2,9 @@
 
 ``python -m flatbundle.core.app.job SPEC.json OUT_DIR`` reads the spec, writes one JSON object
 per line to stdout (``{"stage": str, "fraction": float}`` while running, then ``{"done": true}`` or
-``{"error": "one sentence"}``) and its results to ``OUT_DIR/result.json`` (summary) and
-``OUT_DIR/result.npz`` (arrays). Exit code 0 on success, 2 on bad input, 1 on a bug.
+``{"error": "one sentence", ...}``: :func:`error_message`, the setting at fault as data) and its
+results to ``OUT_DIR/result.json`` (summary) and ``OUT_DIR/result.npz`` (arrays). Exit code 0 on
+success, 2 on bad input, 1 on a bug.
 
 ``python -m flatbundle.core.app.child --serve WORKDIR`` is the persistent child (:mod:`.server`,
 started through :mod:`.child`): one request ``{"id": "r1", "spec": {...}}`` (or
@@ -19,7 +20,9 @@ The spec (all keys but ``source`` optional)::
      "source": {"kind": "preset", "name": "trefoil"}
              | {"kind": "surface", "path": "surface.npz", "name": "Torus"}  # vertices, triangles
              | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
-     "domain": "solid" | "box" | "ball", "resolution": float | null,
+     "domain": "solid" | "box" | "ball", "mesher": "auto" | "gmsh" | "tetwild" | null,
+     "resolution": "preview" | "default" | ... | "adaptive"  # a level of RESOLUTIONS,
+                 | {"edge_length_fac": 0.05, ...} | null,  # or fTetWild's mesh parameters
      "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null,
      "crossings": "resolve" | "raw",  # near-crossings of the zero set decided (default) or not
      "cut": false,  # compute: also the harmonic cut of the class (paper §10.3)
@@ -50,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import Phrased
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.curvature import surface_curvature
@@ -351,6 +355,14 @@ def _sentence(msg: str) -> str:
     return msg[:1].upper() + msg[1:] + "."
 
 
+def error_message(exc: BaseException) -> dict:
+    """``{"error": one sentence, "field", "value", "limit", "allowed", "template"}``: the
+    neutral sentence and, where the error (or the one it wraps) carries them, what is wrong as
+    data (:mod:`..errors`): a front end words ``template``'s ``$field`` with its own names."""
+    data = next((e.data() for e in (exc, exc.__cause__) if isinstance(e, Phrased)), {})
+    return {"error": _sentence(str(exc) or type(exc).__name__), **jsonable(data)}
+
+
 def _emit(obj: dict, stream=None) -> None:
     stream = sys.stdout if stream is None else stream
     stream.write(dumps(obj) + "\n")
@@ -389,7 +401,7 @@ def run_and_write(load_spec: Callable[[], dict], out: Path, emit: Callable[[dict
         emit({"error": f"The job spec lacks the entry {exc}."})
         return 2
     except (JobError, MeshError, ValueError) as exc:
-        emit({"error": _sentence(str(exc) or type(exc).__name__)})
+        emit(error_message(exc))
         return 2
     except (Exception, SystemExit) as exc:  # a bug (or a library's exit): traceback on
         # stderr, one line on stdout; the persistent child keeps serving

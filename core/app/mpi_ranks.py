@@ -18,8 +18,10 @@ import argparse
 import sys
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
+
+from ..errors import Phrased
 
 #: how long a failed rank waits for the others to reach the end before aborting the job
 AGREE_SECONDS = 5.0
@@ -35,8 +37,8 @@ def _world() -> Any:
     return comm if comm.Get_size() > 1 else None
 
 
-def run_worker(args: argparse.Namespace, errors: tuple[type[BaseException], ...]
-               ) -> tuple[int, str]:
+def run_worker(args: argparse.Namespace, errors: tuple[type[BaseException], ...],
+               names: Mapping[str, str] | None = None) -> tuple[int, str]:
     """A non-root MPI rank: the same command with no output files, plots or prints; ``(exit
     code, error line)``: (2, the error) on the ``errors`` the root reports, else (0, "")."""
     for name in ("out", "plot", "cocycle_out"):
@@ -47,13 +49,15 @@ def run_worker(args: argparse.Namespace, errors: tuple[type[BaseException], ...]
     try:
         args.func(args)
     except errors as exc:
-        return 2, error_line(exc)
+        return 2, error_line(exc, names)
     return 0, ""
 
 
-def error_line(exc: BaseException) -> str:
-    """The first line of an error's message, or its type's name when it has none."""
-    return (str(exc).splitlines() or [type(exc).__name__])[0]
+def error_line(exc: BaseException, names: Mapping[str, str] | None = None) -> str:
+    """The first line of an error's message (its settings named as ``names`` says: the CLI's
+    flags, :mod:`...errors`), or its type's name when it has none."""
+    text = exc.worded(names) if isinstance(exc, Phrased) else str(exc)
+    return (text.splitlines() or [type(exc).__name__])[0]
 
 
 def agree(comm: Any, code: int, seconds: float | None) -> list[int] | None:
@@ -74,7 +78,8 @@ def agree(comm: Any, code: int, seconds: float | None) -> list[int] | None:
 
 
 def on_ranks(args: argparse.Namespace, root: Callable[[], int],
-             errors: tuple[type[BaseException], ...]) -> int:
+             errors: tuple[type[BaseException], ...],
+             names: Mapping[str, str] | None = None) -> int:
     """Run the command on this rank (``root()`` on rank 0: it prints its own error line;
     :func:`run_worker` elsewhere) and settle the exit code with the other ranks (module doc).
     Without MPI, or on a single rank, just ``root()``."""
@@ -88,7 +93,7 @@ def on_ranks(args: argparse.Namespace, root: Callable[[], int],
         if rank == 0:
             code = root()
         else:
-            code, msg = run_worker(args, errors)
+            code, msg = run_worker(args, errors, names)
     except KeyboardInterrupt:
         code = 130
     except BaseException as exc:  # noqa: BLE001 — a bug: still never leave the others waiting

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError, TetMesh
 from ..progress import CancelCheck, Cancelled, Progress, never_cancel, no_progress
@@ -46,9 +47,10 @@ CROSSINGS = ("resolve", "raw")
 
 
 def check_crossings(mode: str) -> str:
-    """``mode`` if it is one of :data:`CROSSINGS`, else a ValueError that names them."""
+    """``mode`` if it is one of :data:`CROSSINGS`, else an :class:`InputError` naming them."""
     if mode not in CROSSINGS:
-        raise ValueError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}")
+        raise InputError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}",
+                         field="crossings", value=mode, allowed=list(CROSSINGS))
     return mode
 
 
@@ -99,9 +101,10 @@ class Pipeline:
 
         kmax = max_eigenpairs(int(prob.dofs))
         if not 0 <= int(eigen) < kmax:
-            raise ValueError(f"eigen index {eigen} is out of range: this mesh gives {kmax} "
+            raise InputError(f"eigen index {eigen} is out of range: this mesh gives {kmax} "
                              f"eigenpairs at order {order} ({prob.dofs} degrees of freedom), "
-                             f"so the index is 0 to {kmax - 1}")
+                             f"so the index is 0 to {kmax - 1}",
+                             field="eigen", value=int(eigen), limit=kmax - 1)
         return kmax
 
     def _zero_set(self, key: tuple, vec: np.ndarray, make: Callable[[], Any]) -> Any:
@@ -159,7 +162,8 @@ class Pipeline:
                 return self.default_class
             return basis.vector(holonomy, flip)
         except NamingError as exc:
-            raise BundleError(str(exc)) from exc
+            raise BundleError(exc.template, field=exc.field, value=exc.value, limit=exc.limit,
+                              allowed=exc.allowed) from exc
 
     @cached_property
     def default_class(self) -> Class:
@@ -239,14 +243,14 @@ class Pipeline:
 
     @property
     def free_cocycles(self) -> np.ndarray:
-        """Integer cocycles z_j the ``--phases`` θ_j refer to (ω = exp(2πi Σ θ_j z_j)): dual to
+        """Integer cocycles z_j the ``phases`` θ_j refer to (ω = exp(2πi Σ θ_j z_j)): dual to
         the named loops when those are a basis of H_1 mod torsion (so θ_j is the holonomy
         phase around loop j, e.g. the meridian of a knot), else the topology's own basis."""
         return self._free_basis[0]
 
     @property
     def phase_loops(self) -> list[str]:
-        """Names of the loops the ``--phases`` are holonomies around ([] when they refer to the
+        """Names of the loops the ``phases`` are holonomies around ([] when they refer to the
         topology's own basis)."""
         if not self._free_basis[1]:
             return []
@@ -258,13 +262,17 @@ class Pipeline:
         free = tuple(float(x) for x in (free or []))
         torsion = tuple(int(x) for x in (torsion or []))
         if not all(np.isfinite(free)):
-            raise BundleError("--phases must be finite numbers (turns, e.g. 0.5)")
+            raise BundleError("$phases must be finite numbers (turns, e.g. 0.5)",
+                              field="phases", value=list(free))
         if free and len(free) != topo.h1_rank:
-            raise BundleError(f"--phases needs {topo.h1_rank} entries (one per free generator "
-                              f"of H_1), got {len(free)}")
+            raise BundleError(f"$phases needs {topo.h1_rank} entries (one per free generator "
+                              f"of H_1), got {len(free)}", field="phases", value=list(free),
+                              limit=int(topo.h1_rank))
         if torsion and len(torsion) != len(topo.torsion_orders):
-            raise BundleError(f"--roots needs {len(topo.torsion_orders)} integers (torsion "
-                              f"orders {list(topo.torsion_orders)}), got {len(torsion)}")
+            raise BundleError(f"$roots needs {len(topo.torsion_orders)} integers (torsion "
+                              f"orders {list(topo.torsion_orders)}), got {len(torsion)}",
+                              field="roots", value=list(torsion),
+                              limit=len(topo.torsion_orders))
         return ("character", free, torsion)
 
     def character_bundle(self, free: list[float] | None = None,
@@ -328,7 +336,8 @@ class Pipeline:
         lam = spec.eigenvalues
         if b.trivial and lam[eigen] < 1e-8 * max(1.0, abs(float(lam[-1]))):
             raise BundleError(f"eigenfunction {eigen} of the trivial bundle is constant and has "
-                              "no zero set: choose other phases or a higher --eigen")
+                              "no zero set: choose other $phases or a higher $eigen",
+                              field="eigen", value=int(eigen))
         vec = np.asarray(spec.eigenvectors[:, eigen])
         tol = MULTIPLICITY_RTOL * max(abs(float(lam[eigen])), abs(float(spec.shift)) / 0.01)
         mult = int(np.count_nonzero(np.abs(lam - lam[eigen]) <= tol))
@@ -363,11 +372,11 @@ class Pipeline:
                 raise BundleError(
                     "H^1(M;Z2) = 0 here, so there is no nontrivial real line bundle and the "
                     "lowest eigenfunction (a constant) has no zero surface: choose a higher "
-                    "--eigen")
+                    "$eigen", field="eigen", value=int(eigen))
             raise BundleError(
                 f"eigenfunction {eigen} of the trivial bundle is constant (on each connected "
-                "piece) and has no zero set: choose a nontrivial class (--flip / --holonomy) "
-                "or a higher --eigen")
+                "piece) and has no zero set: choose a nontrivial class ($flip / $holonomy) "
+                "or a higher $eigen", field="eigen", value=int(eigen))
         vec = np.asarray(spec.eigenvectors[:, eigen])
         if mode == "raw":
             return self._zero_set((h, int(order), int(eigen)), vec, lambda: self._timed(
@@ -418,21 +427,23 @@ class Pipeline:
         from ..stages.cuts import cut_surface, harmonic_potential, integer_lift
 
         if not np.isfinite(phi):
-            raise BundleError("--phi must be a finite number (the level of the cut, mod 1)")
+            raise BundleError("$phi must be a finite number (the level of the cut, mod 1)",
+                              field="phi", value=float(phi))
         c = integer_lift(self.mesh, self.topology, self.basis, h)
         hc = self._timed("cut", lambda: harmonic_potential(self.mesh, c))
         return cut_surface(self.mesh, hc, phi), hc
 
     def generator_class(self, i: int) -> Class:
         """The class dual to generator i (0-based, the basis order): holonomy −1 around it
-        only. Raises ValueError when there is no such generator."""
+        only. Raises :class:`InputError` (a ValueError) when there is no such generator."""
         n = self.basis.n
         if n == 0:
             raise ValueError("H^1(M;Z2) = 0 here, so there is no nontrivial real line bundle "
                              "and no class to cut along")
         if not 0 <= i < n:
-            raise ValueError(f"--generator {i} is out of range: there are {n} generators "
-                             f"({', '.join(self.generator_names) or 'none'})")
+            raise InputError(f"$generator {i} is out of range: there are {n} generators "
+                             f"({', '.join(self.generator_names) or 'none'})",
+                             field="generator", value=int(i), limit=n - 1)
         return tuple(int(j == i) for j in range(n))
 
     def run(self, holonomy: list[int] | None = None, order: int = 1, k: int = 10,

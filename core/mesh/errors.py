@@ -7,18 +7,23 @@ where the first one is (model coordinates) and what to do. The simplex numbers g
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+from ..errors import Phrased
 
 __all__ = ["MeshError", "MesherTimeout", "count_of", "name_some", "near", "tet_defect"]
 
 
-class MeshError(ValueError):
+class MeshError(Phrased, ValueError):
     """The input is not a valid tetrahedral mesh of a 3-manifold (or a usable surface); the
-    message says what is wrong and what to do, in the user's terms. ``detail`` holds what only
-    a developer needs (triangle or vertex numbers): the CLI shows it with ``--verbose``."""
+    message says what is wrong and what to do, in the user's terms (a setting as ``$field``,
+    :mod:`..errors`). ``detail`` holds what only a developer needs (triangle or vertex
+    numbers): the CLI shows it with ``--verbose``."""
 
-    def __init__(self, message: str = "", detail: str = "") -> None:
-        super().__init__(message)
+    def __init__(self, message: str = "", detail: str = "", **data: Any) -> None:
+        super().__init__(message, **data)
         self.detail = detail
 
 

@@ -222,7 +222,7 @@ def child_main(argv: list[str]) -> int:
             out = getattr(mod, spec["function"])(**arrays, **spec["options"])
     except MeshError as exc:
         (folder / "error.json").write_text(json.dumps(
-            {"message": str(exc), "detail": getattr(exc, "detail", ""),
+            {"message": exc.template, "detail": getattr(exc, "detail", ""),
              "module": spec["module"], "type": type(exc).__name__}))
         return 0
     np.savez(folder / "part.npz", **out)

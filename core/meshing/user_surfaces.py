@@ -165,8 +165,9 @@ def check_solid_connected(V: np.ndarray, F: np.ndarray, name: str) -> None:
     lonely = ~(inside.any(axis=1) | inside.any(axis=0))
     if lonely.any():
         raise MeshError(f"the surface of {name!r} has {n} separate pieces that do not nest, so "
-                        "the solid they bound is not connected; use --domain box or ball for "
-                        "their complement, or mesh each piece on its own")
+                        "the solid they bound is not connected; use $domain box or ball "
+                        "for their complement, or mesh each piece on its own",
+                        field="domain", value="solid", allowed=["box", "ball"])
     check_shell_orientation(V, F, lab, inside.sum(axis=1), name)
 
 
@@ -192,7 +193,7 @@ def check_shell_orientation(V: np.ndarray, F: np.ndarray, lab: np.ndarray,
 def _fast_path_reason(which: str, n_components: int, mesher: str) -> tuple[str, str]:
     """(mesher to try first, the reason) for a clean surface."""
     if mesher == "tetwild":
-        return "tetwild", "requested (--mesher tetwild)"
+        return "tetwild", "requested (mesher tetwild)"
     from .gmsh_bridge import gmsh_unavailable_reason
 
     why = gmsh_unavailable_reason()
@@ -203,7 +204,8 @@ def _fast_path_reason(which: str, n_components: int, mesher: str) -> tuple[str, 
     if which == "solid" and n_components != 1:
         if mesher == "gmsh":
             raise MeshError(f"gmsh meshes a solid bounded by one connected surface, not "
-                            f"{n_components}; use --mesher tetwild or auto")
+                            f"{n_components}; use $mesher tetwild or auto",
+                            field="mesher", value="gmsh", allowed=["tetwild", "auto"])
         return "tetwild", (f"clean surface, but the solid has {n_components} components "
                            "(the gmsh fast path takes one)")
     return "gmsh", "clean surface: closed, oriented, not self-intersecting"

@@ -16,13 +16,15 @@ import os
 import sys
 from types import ModuleType
 
+from ..errors import Phrased
+
 __all__ = ["PetscUnavailable", "configure_environment", "import_slepc"]
 
 _ROOTS = {"PETSC_DIR": "/usr/lib/petscdir/petsc*/*-real",
           "SLEPC_DIR": "/usr/lib/slepcdir/slepc*/*-real"}
 
 
-class PetscUnavailable(RuntimeError):
+class PetscUnavailable(Phrased, RuntimeError):
     """petsc4py/slepc4py cannot be imported here (one-line message says how to get them)."""
 
 
@@ -63,10 +65,11 @@ def import_slepc() -> tuple[ModuleType, ModuleType]:
         from slepc4py import SLEPc
     except ImportError as exc:
         raise PetscUnavailable(
-            f"--solver slepc needs petsc4py and slepc4py ({exc}): run `bash setup.sh --mpi` and "
-            "use .venv-mpi/bin/flatbundle, or load a PETSc/SLEPc module and set PETSC_DIR, "
-            "SLEPC_DIR") from exc
+            f"$solver slepc needs petsc4py and slepc4py ({exc}): run `bash setup.sh --mpi` "
+            "and use .venv-mpi/bin/flatbundle, or load a PETSc/SLEPc module and set PETSC_DIR, "
+            "SLEPC_DIR", field="solver", value="slepc") from exc
     if PETSc.ScalarType().dtype.kind != "f":
-        raise PetscUnavailable("--solver slepc needs a real-arithmetic PETSc build (complex "
-                               "bundles use the real 2n form); set PETSC_DIR to a real build")
+        raise PetscUnavailable("$solver slepc needs a real-arithmetic PETSc build (complex "
+                               "bundles use the real 2n form); set PETSC_DIR to a real build",
+                               field="solver", value="slepc")
     return PETSc, SLEPc

@@ -32,6 +32,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..errors import SolverError
 from ..mesh.tetmesh import TetMesh
 from ..stages.borth import fix_phase
 from ..stages.fem import _psi_array, element_matrices, tet_dofs
@@ -221,15 +222,17 @@ class SlepcProblem:
             eps.solve()
         except self._PETSc.Error as exc:
             other = "slepc-iterative" if self.solver == "slepc" else "slepc"
-            raise RuntimeError(f"the {self.solver} eigensolve failed (PETSc error {exc.ierr}, "
-                               f"see PETSc's message above): try --solver {other}") from exc
+            raise SolverError(f"the {self.solver} eigensolve failed (PETSc error {exc.ierr}, "
+                              f"see PETSc's message above): try $solver {other}",
+                              field="solver", value=self.solver, allowed=[other]) from exc
         self.timer.solve += time.perf_counter() - t
         self.timer.n_solves += int(eps.getIterationNumber())
         nconv = eps.getConverged()
         if nconv < nev:
             reason = eps.getConvergedReason()
-            raise RuntimeError(f"SLEPc found {nconv} of {nev} eigenpairs (reason {reason}): "
-                               "raise the mesh quality or use --solver slepc")
+            raise SolverError(f"SLEPc found {nconv} of {nev} eigenpairs (reason {reason}): "
+                              "raise the mesh quality or use $solver slepc",
+                              field="solver", value=self.solver, allowed=["slepc"])
         vals, vecs = [], []
         for i in range(nconv):
             v = self.A.createVecRight()

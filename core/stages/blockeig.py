@@ -95,11 +95,13 @@ import math
 import time
 import warnings
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from ..errors import Phrased
 from .borth import (
     _canonical_clusters,
     _emerge_steps,
@@ -132,11 +134,12 @@ _OPTS = {
 }
 
 
-class NoConvergence(RuntimeError):
-    """``max_restarts`` thick restarts were not enough; ``stats`` says how far it got."""
+class NoConvergence(Phrased, RuntimeError):
+    """``max_restarts`` thick restarts were not enough; ``stats`` says how far it got (the
+    message may name a setting as ``$field``, :mod:`..errors`)."""
 
-    def __init__(self, msg: str, stats: dict) -> None:
-        super().__init__(msg)
+    def __init__(self, msg: str, stats: dict, **data: Any) -> None:
+        super().__init__(msg, **data)
         self.stats = stats
 
 

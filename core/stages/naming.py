@@ -13,11 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InputError
 from ..mesh.tetmesh import TetMesh
 
 
-class NamingError(ValueError):
-    """The named loops do not determine the requested class."""
+class NamingError(InputError):
+    """The named loops do not determine the requested class (``field``: holonomy or flip)."""
 
 
 def as_loop(loop) -> tuple[np.ndarray, bool]:
@@ -242,7 +243,8 @@ class ClassBasis:
         (loop names such as "A", or generator names such as "flip around A"); neither: the
         class that flips around every generator. Raises :class:`NamingError`."""
         if holonomy is not None and flip is not None:
-            raise NamingError("choose the class either by --holonomy or by --flip, not both")
+            raise NamingError("choose the class either by $holonomy or by $flip, not both",
+                              field="flip", value=list(flip))
         if flip is not None:
             return self._from_flips(flip)
         if holonomy is None:
@@ -251,32 +253,42 @@ class ClassBasis:
         if len(h) != self.n:
             if self.n == 0:
                 raise NamingError("this manifold has H^1(M;Z2) = 0: there is no nontrivial "
-                                  "real line bundle (only the trivial one: give no class)")
+                                  "real line bundle (only the trivial one: give no class)",
+                                  field="holonomy", value=h, limit=0)
             raise NamingError(f"the class needs {self.n} holonomy entries (one per generator: "
-                              f"{', '.join(self.names)}), got {len(h)}")
+                              f"{', '.join(self.names)}), got {len(h)}",
+                              field="holonomy", value=h, limit=self.n)
         if any(x not in (0, 1) for x in h):
-            raise NamingError("holonomy entries must be 0 (no flip) or 1 (sign flip)")
+            raise NamingError("holonomy entries must be 0 (no flip) or 1 (sign flip)",
+                              field="holonomy", value=h, allowed=[0, 1])
         return tuple(h)
 
     def _from_flips(self, flip: list[str]) -> tuple[int, ...]:
+        """h = Σ e_i over the generators named (non-dual basis) + the class flipping around
+        exactly the loops named (over Z2); every name in ``flip`` counts."""
         if self.n == 0:
-            raise NamingError("this manifold has H^1(M;Z2) = 0: there is nothing to flip")
-        idx = []
+            raise NamingError("this manifold has H^1(M;Z2) = 0: there is nothing to flip",
+                              field="flip", value=list(flip))
+        loops, gens = [], []
         for raw in flip:
             word = str(raw).strip()
             key = word[len("flip around "):] if word.startswith("flip around ") else word
             if key in self.loop_names:
-                idx.append(self.loop_names.index(key))
-            elif word in self.names:
-                idx.append(self.names.index(word))  # a generator named by its loops
-                if not self.dual:
-                    return tuple(int(i == idx[-1]) for i in range(self.n))
+                loops.append(self.loop_names.index(key))
+            elif word in self.names:  # a generator named by its loops
+                (loops if self.dual else gens).append(self.names.index(word))
             else:
                 known = ", ".join(self.loop_names) or "none"
-                raise NamingError(f"unknown loop {word!r} in --flip; the loops are: {known}")
-        if self.holonomy.shape[1] == 0:
-            raise NamingError("the named loops leave the mesh: choose the class by --holonomy")
-        return tuple(holonomy_for_flips(self.holonomy, sorted(set(idx))))
+                raise NamingError(f"unknown loop {word!r} in $flip; the loops are: {known}",
+                                  field="flip", value=word, allowed=list(self.loop_names))
+        h = np.zeros(self.n, dtype=np.uint8)
+        h[sorted(set(gens))] = 1
+        if loops or not gens:
+            if self.holonomy.shape[1] == 0:
+                raise NamingError("the named loops leave the mesh: choose the class by "
+                                  "$holonomy", field="flip", value=list(flip))
+            h ^= np.asarray(holonomy_for_flips(self.holonomy, sorted(set(loops))), np.uint8)
+        return tuple(int(x) for x in h)
 
     def name_of(self, h: tuple[int, ...] | list[int]) -> str:
         """'flip around A, B' (or 'trivial') for the class h."""

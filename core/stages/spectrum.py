@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from ..errors import InputError
 from ..mesh.tetmesh import TetMesh
 from ..progress import Progress
 from .blockeig import NoConvergence
@@ -139,8 +140,9 @@ def checked_k(k: int, n: int, order: int) -> int:
     """:func:`max_eigenpairs` of n DOFs, after checking that 1 ≤ k ≤ it (one-line error)."""
     kmax = max_eigenpairs(n)
     if not 1 <= k <= kmax:
-        raise ValueError(f"k = {k} eigenpairs asked for, but this mesh gives at most {kmax} "
-                         f"({n} degrees of freedom at order {order}): lower --k")
+        raise InputError(f"k = {k} eigenpairs asked for, but this mesh gives at most {kmax} "
+                         f"({n} degrees of freedom at order {order}): lower $k",
+                         field="k", value=int(k), limit=kmax)
     return kmax
 
 

@@ -154,6 +154,7 @@ def lobpcg_two_level(A: sp.spmatrix, B: sp.spmatrix, k: int, sigma: float,
         msg = (f"lobpcg-p1 did not converge in {maxiter} iterations (largest relative "
                f"residual {rel.max():.1e} > {10 * rtol:.0e})")
         if not np.all(rel <= np.sqrt(rtol)):
-            raise NoConvergence(msg + "; use --solver cvxopt-cholmod", {"iterations": len(hist)})
+            raise NoConvergence(msg + "; use $solver cvxopt-cholmod",
+                                {"iterations": len(hist)}, field="solver", value="lobpcg-p1")
         warnings.warn(msg, RuntimeWarning, stacklevel=2)
     return vals, vecs, len(hist)
