@@ -10,16 +10,19 @@ its second (system time 2.85 s of a 4.8 s run), and the whole ``flatbundle surfa
 on that mesh 5.56 → 4.50 s wall (``farm-bench`` pairs, ratio 0.85) without the advice.
 
 :func:`avoid_compaction_stalls` turns numpy's advice off for this process in exactly those
-settings; the numbers computed are the same (only where the pages come from changes). An
-explicit ``NUMPY_MADVISE_HUGEPAGE`` in the environment is the user's choice and is left alone.
+settings, once, at the first large arrays (:func:`before_large_arrays`: a mesh is validated,
+a Laplacian assembled), never at import; the numbers computed are the same (only where the
+pages come from changes). An explicit ``NUMPY_MADVISE_HUGEPAGE`` in the environment is the
+user's choice and is left alone.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 
-__all__ = ["avoid_compaction_stalls", "stalling_defrag"]
+__all__ = ["avoid_compaction_stalls", "before_large_arrays", "stalling_defrag"]
 
 _DEFRAG = "/sys/kernel/mm/transparent_hugepage/defrag"
 
@@ -57,3 +60,10 @@ def avoid_compaction_stalls() -> bool:
     except (ImportError, AttributeError):
         return False
     return True
+
+
+@functools.cache
+def before_large_arrays() -> bool:
+    """:func:`avoid_compaction_stalls`, once per process: called where the first large arrays
+    are made (:meth:`..mesh.tetmesh.TetMesh.from_arrays`, :func:`..stages.fem.assemble`)."""
+    return avoid_compaction_stalls()

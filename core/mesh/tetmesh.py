@@ -26,6 +26,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..hugepages import before_large_arrays
 from .errors import MeshError
 from .errors import count_of as _count
 from .errors import name_some as _name_some
@@ -88,6 +89,7 @@ class TetMesh:
         their numbers are in ``detail`` (the CLI's ``--verbose``). Unused vertices are dropped;
         inverted tets are reoriented.
         """
+        before_large_arrays()
         points = np.asarray(points, dtype=np.float64)
         tets = np.asarray(tets)
         if points.ndim != 2 or points.shape[1] != 3:

@@ -16,12 +16,14 @@ folder, by path (no ``__init__`` of the package runs, so no ``bpy``, and it does
 the name the package is installed under). It stays in its parent's process group (a killed job
 takes it along), on Linux dies with its parent (``PR_SET_PDEATHSIG``), and on POSIX ends
 itself :data:`CHILD_GRACE` seconds after its limit (``SIGALRM``, whose default action works
-while C++ holds the GIL), should its parent be gone.
+while C++ holds the GIL), should its parent be gone. The child works in its private folder
+(``cwd`` of its start: fTetWild's ``__tracked_surface.stl`` goes there); no process ever
+changes its working folder. Where no Python can be started, the call runs in-process, in the
+caller's working folder.
 """
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
@@ -182,17 +184,6 @@ def _result(folder: Path, code: int, what: str, seconds: float) -> dict[str, np.
         return {k: z[k] for k in z.files}
 
 
-@contextlib.contextmanager
-def _in(folder: Path):
-    """Work in ``folder`` (fTetWild's files go there), then back."""
-    old = os.getcwd()
-    os.chdir(folder)
-    try:
-        yield
-    finally:
-        os.chdir(old)
-
-
 def _error_class(e: dict) -> type[MeshError]:
     """The child's :class:`MeshError` subclass (e.g. ``GmshUnavailable``) by its module and
     name, else :class:`MeshError`."""
@@ -218,8 +209,7 @@ def child_main(argv: list[str]) -> int:
         arrays = {k: z[k] for k in z.files}
     mod = importlib.import_module(f"{__package__}.{spec['module']}")
     try:
-        with _in(folder):
-            out = getattr(mod, spec["function"])(**arrays, **spec["options"])
+        out = getattr(mod, spec["function"])(**arrays, **spec["options"])
     except MeshError as exc:
         (folder / "error.json").write_text(json.dumps(
             {"message": exc.template, "detail": getattr(exc, "detail", ""),

@@ -16,13 +16,10 @@ sphere 1e9 from the origin).
 
 from __future__ import annotations
 
-import contextlib
 import importlib.machinery
 import importlib.util
-import os
 import platform
 import sys
-import tempfile
 import time
 import types
 from pathlib import Path
@@ -119,19 +116,6 @@ def tetwild_available() -> bool:
     return True
 
 
-@contextlib.contextmanager
-def _in_tempdir():
-    """A fresh working folder for fTetWild inside the current one (the mesher child's own
-    folder, which its parent removes even when the child is killed)."""
-    old = os.getcwd()
-    with tempfile.TemporaryDirectory(prefix="flatbundle-tetwild-", dir=old) as d:
-        os.chdir(d)
-        try:
-            yield Path(d)
-        finally:
-            os.chdir(old)
-
-
 def tetrahedralize_surface(
     V: np.ndarray,
     F: np.ndarray,
@@ -191,13 +175,12 @@ def tetrahedralize_surface(
 
 def _tetrahedralize_arrays(V: np.ndarray, F: np.ndarray, quiet: bool = True,
                            **opts) -> dict[str, np.ndarray]:
-    """:func:`tetrahedralize_surface`'s fTetWild call, in the child process (:mod:`.isolated`)."""
+    """:func:`tetrahedralize_surface`'s fTetWild call, in the child process (:mod:`.isolated`),
+    whose working folder is its own (fTetWild writes ``__tracked_surface.stl`` there)."""
     mod = load_pytetwild()
-    with _in_tempdir():
-        try:
-            pts, tets = mod.tetrahedralize(V, F, quiet=quiet, loglevel=6 if quiet else 3,
-                                           **opts)
-        except (RuntimeError, ValueError) as exc:
-            raise MeshError(f"fTetWild failed on this surface: {exc}") from exc
+    try:
+        pts, tets = mod.tetrahedralize(V, F, quiet=quiet, loglevel=6 if quiet else 3, **opts)
+    except (RuntimeError, ValueError) as exc:
+        raise MeshError(f"fTetWild failed on this surface: {exc}") from exc
     return {"points": np.asarray(pts, dtype=np.float64).reshape(-1, 3),
             "tets": np.asarray(tets, dtype=np.int64).reshape(-1, 4)}

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ..hugepages import before_large_arrays
 from ..mesh.tetmesh import TetMesh
 from .elements import REFERENCE_MATRICES, basis_values, tet_quadrature
 
@@ -148,10 +149,12 @@ def assemble(mesh: TetMesh, psi=None, order: int = 1) -> Assembly:
 
     ``psi``: None (trivial bundle), an (m,4) / (m,10) array of ψ(U_τ,U_σ) for the local nodes
     (P1 / P2), or a Bundle with ``psi_vertex`` / ``psi_p2``. Real (float64) matrices when every ψ
-    is real (±1), complex128 Hermitian otherwise.
+    is real (±1), complex128 Hermitian otherwise. Turns numpy's huge-page advice off first
+    where it stalls (:func:`..hugepages.before_large_arrays`).
     """
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, not {order!r}")
+    before_large_arrays()
     dofs, n = tet_dofs(mesh, order)
     K, M = element_matrices(mesh, order)
     ps = _psi_array(psi, order, mesh.n_tets)
