@@ -181,3 +181,21 @@ def test_every_generator_name_in_flip_counts_when_the_basis_is_not_dual():
     assert basis.vector(flip=[names[1]]) == (0, 1)
     assert basis.vector(flip=[names[0], "A", "B"]) == (0, 1)  # γ1 + (flip A, B) = γ1 + γ1 + γ2
     assert basis.name_of(basis.vector(flip=list(names))) == "flip around A, B"
+
+
+def test_one_gf2_elimination_serves_the_topology_and_the_names():
+    """naming's solve_gf2 is the topology stage's (one elimination, reduction.rref_gf2); the
+    echelon form of a rank-deficient matrix has rank-many pivots and the same row space."""
+    from flatbundle.core.stages import naming, reduction
+
+    assert naming.solve_gf2 is reduction.solve_gf2
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a = (rng.integers(0, 2, (4, 3)) @ rng.integers(0, 2, (3, 6))) % 2  # rank ≤ 3
+        rows, piv = reduction.rref_gf2(a)
+        rank = piv.size
+        assert not rows[rank:].any()
+        assert np.array_equal(rows[:rank, piv], np.eye(rank, dtype=np.uint8))
+        for x in itertools.product([0, 1], repeat=4):  # every combination of a's rows ...
+            v = (np.array(x) @ a) % 2
+            assert reduction.solve_gf2(rows[:rank].T, v) is not None  # ... is one of rows'

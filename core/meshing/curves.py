@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..mesh.polylines import arc_length, at_arc_length
 from ..mesh.tetmesh import MeshError
 
 Curve = np.ndarray  #: (n,3) closed polyline, last point joined to the first
@@ -23,19 +24,13 @@ def resample_closed(points: np.ndarray, n: int) -> np.ndarray:
         raise MeshError(f"a closed curve needs at least 3 points of shape (n,3), got {p.shape}")
     if np.allclose(p[0], p[-1]):
         p = p[:-1]
-    q = np.vstack([p, p[:1]])
-    seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
-    if (seg <= 0).any():
-        keep = np.flatnonzero(seg > 0)
-        p = p[keep]
-        q = np.vstack([p, p[:1]])
-        seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q, s = arc_length(p)
+    if (np.diff(s) <= 0).any():
+        q, s = arc_length(p[np.flatnonzero(np.diff(s) > 0)])
     L = s[-1]
     if L <= 0:
         raise MeshError("the curve has zero length")
-    t = np.arange(n) * (L / n)
-    return np.stack([np.interp(t, s, q[:, k]) for k in range(3)], axis=1)
+    return at_arc_length(q, s, np.arange(n) * (L / n))
 
 
 def curve_length(c: Curve) -> float:

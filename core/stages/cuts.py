@@ -219,7 +219,8 @@ def integer_lift(mesh: TetMesh, topology, basis, h: tuple[int, ...] | list[int])
     the Seifert surface of A). Otherwise c = Σ a_k c_k over ``topology.integer_cocycles`` with
     a solved over Z2 from the holonomies around the topology's own dual loops, which detect
     H^1(M;Z2)."""
-    from .naming import integer_dual_basis, loop_periods, solve_gf2
+    from .naming import integer_dual_basis, loop_periods
+    from .reduction import solve_gf2
 
     h = np.asarray(h, dtype=np.int64)
     if not h.any():

@@ -39,9 +39,9 @@ from .reduction import (
     _contract,
     _diagonalize,
     _peel,
-    _rref_mod2,
     _two_colour,
     invariant_factors,
+    rref_gf2,
 )
 
 #: for local edge j (LOCAL_EDGES order), the two other local vertices (c, d), c < d
@@ -309,7 +309,9 @@ def compute_topology(mesh: TetMesh) -> Topology:
     g = N.shape[1]
     z2 = np.zeros((g, nt), dtype=np.uint8)
     if g:
-        nf, piv = _rref_mod2(N.T)  # rows = new basis, identity on pivot generators
+        nf, piv = rref_gf2(N.T)  # rows = new basis, identity on pivot generators
+        if piv.size < g:
+            raise TopologyError("Z2 cocycles are not independent")
         vals2 = np.zeros((g, G), dtype=np.uint8)
         vals2[:, live] = nf[:, src_col[live]]
         z2[:, gen_tri] = vals2

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
 from ..mesh.locate import locate_points
+from ..mesh.polylines import arc_length, at_arc_length
 from ..mesh.tetmesh import LOCAL_FACES, TetMesh
 from .reduction import TopologyError
 
@@ -114,11 +115,7 @@ def holonomy_along_polyline(mesh: TetMesh, cochains: np.ndarray, polyline: np.nd
     outside the mesh."""
     from scipy.sparse.csgraph import dijkstra
 
-    P = np.asarray(polyline, dtype=np.float64)
-    if closed:
-        P = np.vstack([P, P[:1]])
-    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    P, arc = arc_length(polyline, closed)
     L = arc[-1]
     if L <= 0:
         raise ValueError("polyline has zero length")
@@ -128,7 +125,7 @@ def holonomy_along_polyline(mesh: TetMesh, cochains: np.ndarray, polyline: np.nd
         s = s[:-1]
 
     def at(sv: np.ndarray) -> np.ndarray:
-        return np.stack([np.interp(sv, arc, P[:, d]) for d in range(3)], axis=1)
+        return at_arc_length(P, arc, sv)
 
     tets = locate_points(mesh, at(s))
     nb = mesh.tet_neighbors

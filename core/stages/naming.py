@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..mesh.tetmesh import TetMesh
+from .reduction import solve_gf2
 
 
 class NamingError(InputError):
@@ -43,35 +44,6 @@ def loop_holonomies(mesh: TetMesh, cocycles: np.ndarray, loops: list[np.ndarray]
     cols = [holonomy_along_polyline(mesh, cocycles, p, closed=c)
             for p, c in map(as_loop, loops)]
     return np.stack(cols, axis=1).astype(np.uint8)
-
-
-def solve_gf2(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-    """One solution x of a x = b over Z2 (a: (r, c)), or None when there is none."""
-    a = np.asarray(a, dtype=np.uint8) % 2
-    b = np.asarray(b, dtype=np.uint8) % 2
-    r, c = a.shape
-    aug = np.concatenate([a, b.reshape(-1, 1)], axis=1)
-    pivots = []
-    row = 0
-    for col in range(c):  # tiny dense system: one column per generator
-        hit = np.flatnonzero(aug[row:, col]) + row
-        if hit.size == 0:
-            continue
-        p = hit[0]
-        aug[[row, p]] = aug[[p, row]]
-        others = np.flatnonzero(aug[:, col])
-        others = others[others != row]
-        aug[others] ^= aug[row]
-        pivots.append(col)
-        row += 1
-        if row == r:
-            break
-    if np.any(aug[row:, -1]):
-        return None
-    x = np.zeros(c, dtype=np.uint8)
-    for i, col in enumerate(pivots):
-        x[col] = aug[i, -1]
-    return x
 
 
 def holonomy_for_flips(H: np.ndarray, flips: list[int]) -> list[int]:

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
-__all__ = ["TopologyError", "invariant_factors", "smith_normal_form"]
+__all__ = ["TopologyError", "invariant_factors", "rref_gf2", "smith_normal_form", "solve_gf2"]
 
 
 class TopologyError(RuntimeError):
@@ -189,9 +189,10 @@ def smith_normal_form(a: np.ndarray) -> tuple[int, ...]:
     return invariant_factors(_diagonalize(a)[0])
 
 
-def _rref_mod2(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Reduced row echelon form over Z2 of a (k,n) 0/1 matrix of full row rank; returns
-    (rows, pivot columns)."""
+def rref_gf2(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reduced row echelon form over Z2 of a (k,n) 0/1 matrix: ``(rows, pivot columns)``, the
+    rank being the number of pivots (rows past it are zero). Gauss–Jordan on small dense
+    matrices (one row per generator); each step XORs the pivot row into every other row."""
     a = (np.asarray(a) % 2).astype(np.uint8)
     k, n = a.shape
     piv = []
@@ -208,6 +209,18 @@ def _rref_mod2(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a[others] ^= a[r]
         piv.append(c)
         r += 1
-    if r < k:
-        raise TopologyError("Z2 cocycles are not independent")
     return a, np.array(piv, dtype=np.int64)
+
+
+def solve_gf2(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """One solution x of a x = b over Z2 (a: (r, c)), or None when there is none: the
+    :func:`rref_gf2` of [a | b] has no pivot in the last column; x is b's reduced column on
+    the pivot columns, 0 elsewhere."""
+    a = np.asarray(a, dtype=np.uint8) % 2
+    c = a.shape[1]
+    aug, piv = rref_gf2(np.concatenate([a, (np.asarray(b, np.uint8) % 2).reshape(-1, 1)], 1))
+    if piv.size and piv[-1] == c:
+        return None
+    x = np.zeros(c, dtype=np.uint8)
+    x[piv] = aug[: piv.size, -1]
+    return x
