@@ -139,9 +139,9 @@ def _tetgen(V, F, res: str):
     except ImportError:
         return None
     from flatbundle.core.mesh.domain import Domain
-    from flatbundle.core.meshing.surfaces import _check_input_surface
+    from flatbundle.core.meshing.surfaces import check_input_surface
 
-    vol = _check_input_surface(V, F, "surface")
+    vol = check_input_surface(V, F, "surface")
     h = dm.gmsh_size(dm.mesh_params(res), V)
     pts, tets = tetgen.TetGen(V, F if vol > 0 else F[:, [0, 2, 1]]).tetrahedralize(
         switches=f"pq1.5/10Ya{h ** 3 / 6 * 2 ** 0.5:.6g}Q")[:2]

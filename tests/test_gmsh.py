@@ -11,7 +11,7 @@ from flatbundle.core.mesh.quality import mesh_quality
 from flatbundle.core.meshing import curves as cv
 from flatbundle.core.meshing import domains as dm
 from flatbundle.core.meshing import knots as kn
-from flatbundle.core.meshing.cache import _cache_key
+from flatbundle.core.meshing.cache import mesh_cache_key
 from flatbundle.core.meshing.gmsh_bridge import gmsh_available, gmsh_unavailable_reason
 from flatbundle.core.meshing.surfaces import box_surface
 
@@ -91,8 +91,8 @@ def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):
     c = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
     assert c.info["cached"] is True
     np.testing.assert_array_equal(c.mesh.tets, a.mesh.tets)
-    tw = _cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "tetwild"})
-    gm = _cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "gmsh"})
+    tw = mesh_cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "tetwild"})
+    gm = mesh_cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "gmsh"})
     assert tw != gm
     with pytest.raises(dm.MeshError, match="unknown mesher"):
         dm.link_complement(cs, 0.3, 10, resolution="coarse", mesher="netgen")

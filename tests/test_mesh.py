@@ -196,20 +196,20 @@ def test_unvalidated_mesh_is_saved_without_checksum(tmp_path):
 
 @pytest.mark.parametrize("n", [50, 10**5, 3 * 10**6])
 def test_unique_rows_matches_numpy_with_and_without_packing(n):
-    """_unique_rows (one packed key when n**width < 2**62, else a rank of the leading columns
-    packed with the last) gives np.unique(axis=0)'s rows and inverse; _group_keys gives
+    """unique_rows (one packed key when n**width < 2**62, else a rank of the leading columns
+    packed with the last) gives np.unique(axis=0)'s rows and inverse; group_keys gives
     np.unique's, and its order groups equal keys with their input order kept."""
-    from flatbundle.core.mesh.tetmesh import _group_keys, _unique_rows
+    from flatbundle.core.mesh.tetmesh import group_keys, unique_rows
 
     rng = np.random.default_rng(1)
     for w in (2, 3, 4):
         a = rng.integers(0, n, size=(4000, w))
         a = np.concatenate([a, a[rng.integers(0, 4000, 500)]])  # duplicate rows
-        uniq, inv = _unique_rows(a, n)
+        uniq, inv = unique_rows(a, n)
         ref, ref_inv = np.unique(a, axis=0, return_inverse=True)
         assert np.array_equal(uniq, ref) and np.array_equal(inv, ref_inv.ravel())
     key = rng.integers(0, 300, 5000)
-    ukey, inv, order, starts = _group_keys(key)
+    ukey, inv, order, starts = group_keys(key)
     ref, ref_inv = np.unique(key, return_inverse=True)
     assert np.array_equal(ukey, ref) and np.array_equal(inv, ref_inv)
     assert np.array_equal(order, np.argsort(key, kind="stable"))
@@ -217,13 +217,13 @@ def test_unique_rows_matches_numpy_with_and_without_packing(n):
 
 
 def test_group_rows_without_packing_matches_packed():
-    """_group_rows (the triangles of a mesh) gives the same rows, inverse, order and starts
+    """group_rows (the triangles of a mesh) gives the same rows, inverse, order and starts
     when the key cannot be packed (forced here by a tiny limit; > 2M vertices in use)."""
-    from flatbundle.core.mesh.tetmesh import LOCAL_FACES, _group_rows, _sorted_columns
+    from flatbundle.core.mesh.tetmesh import LOCAL_FACES, group_rows, sorted_columns
 
     mesh = box_mesh(3)
-    cols = _sorted_columns([mesh.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
-    packed = _group_rows(cols, mesh.n_vertices)
-    ranked = _group_rows(cols, mesh.n_vertices, limit=1.0)
+    cols = sorted_columns([mesh.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
+    packed = group_rows(cols, mesh.n_vertices)
+    ranked = group_rows(cols, mesh.n_vertices, limit=1.0)
     assert all(np.array_equal(a, b) for a, b in zip(packed, ranked, strict=True))
     assert np.array_equal(packed[0], mesh.triangles)

@@ -2,7 +2,7 @@
 
 A uniformly finer mesh is the expensive way to resolve a clasp. Here the domain is meshed at a
 coarse level (``ADAPTIVE_START``), the class is solved and its zero surface Σ extracted; then the
-domain is remeshed by gmsh with a background size field (:func:`.gmsh_bridge.mesh_region`)
+domain is remeshed by gmsh with a background size field (:func:`..meshing.gmsh_bridge.mesh_region`)
 given at the vertices of the current mesh by
 
     h(x) = min(h_cur(x), REFINE · h_cur(x) + GRADING · max(d(x) − h_cur(x), 0)),

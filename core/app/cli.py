@@ -20,6 +20,7 @@ from ..errors import FIELDS
 from ..mesh.tetmesh import MeshError
 from ..progress import Cancelled
 from .mpi_ranks import error_line, on_ranks
+from .pipeline import Pipeline
 from .report import emit, spectrum_report, topology_summary
 from .sources import UsageError, open_source
 
@@ -62,11 +63,11 @@ def _numbers(text: str | None, kind: type, flag: str, empty: bool = False) -> li
     return vals
 
 
-def _class(args: argparse.Namespace, pipe: Any) -> tuple[int, ...]:
+def _class(args: argparse.Namespace, pipe: Pipeline) -> tuple[int, ...]:
     return pipe.resolve(_ints(args.holonomy, "--holonomy"), _names(args.flip))
 
 
-def _class_keys(pipe: Any, h: tuple[int, ...]) -> dict:
+def _class_keys(pipe: Pipeline, h: tuple[int, ...]) -> dict:
     from .pipeline import flipped_loops
 
     return {"holonomy": list(h), "class": pipe.class_name(h),
@@ -123,7 +124,7 @@ def cmd_info(args: argparse.Namespace) -> dict:
     return out
 
 
-def _character_keys(pipe: Any, free: list, roots: list) -> dict:
+def _character_keys(pipe: Pipeline, free: list, roots: list) -> dict:
     return {"holonomy": [],
             "character": {"phases": free, "roots": roots, "phase_loops": pipe.phase_loops,
                           "torsion_orders": [int(d) for d in pipe.topology.torsion_orders]}}
@@ -146,7 +147,7 @@ REPORTED = (MeshError, UsageError, ValueError, OSError, RuntimeError)
 FLAGS = {name: f"--{name}" for name in FIELDS}
 
 
-def stage_timings(pipe: Any, load_seconds: float) -> dict:
+def stage_timings(pipe: Pipeline, load_seconds: float) -> dict:
     """``{"load": …, <stage>: …}`` for the stages of :data:`STAGE_KEYS` that ran."""
     t = {"load": load_seconds, **pipe.timings}
     return {key: round(float(t[key]), 4) for key in STAGE_KEYS if t.get(key, 0.0) > 0.0}
@@ -222,7 +223,7 @@ def cmd_surface(args: argparse.Namespace) -> dict:
     return out
 
 
-def _character_surface(args: argparse.Namespace, pipe: Any) -> dict:
+def _character_surface(args: argparse.Namespace, pipe: Pipeline) -> dict:
     """``surface --phases/--roots``: nodal curves of a complex section (the zero surface where
     the character is real, e.g. phase ½)."""
     from ..mesh.surface_io import write_curves, write_surface

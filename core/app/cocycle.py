@@ -33,7 +33,7 @@ class CocycleSurface:
 
     def topology(self) -> dict[str, Any]:
         """χ, boundary loops, components and orientability of the welded support (the rules of
-        :func:`..stages.zeroset.surface_topology`), and the vertex and triangle counts of the
+        :func:`..stages.surftopo.surface_topology`), and the vertex and triangle counts of the
         display surface (the one written: a vertex per position on glued meshes)."""
         if self._topology is None:
             from ..stages.zeroset import TOPOLOGY_KEYS, surface_topology

@@ -363,7 +363,7 @@ def error_message(exc: BaseException) -> dict:
     return {"error": _sentence(str(exc) or type(exc).__name__), **jsonable(data)}
 
 
-def _emit(obj: dict, stream=None) -> None:
+def emit_line(obj: dict, stream=None) -> None:
     stream = sys.stdout if stream is None else stream
     stream.write(dumps(obj) + "\n")
     stream.flush()
@@ -417,16 +417,16 @@ def main(argv: list[str] | None = None) -> int:
     docstring (the persistent mode is :mod:`.child`)."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 2 or argv[0] == "--serve":
-        _emit({"error": USAGE})
+        emit_line({"error": USAGE})
         return 2
     from ..atomic import output_problem
 
     out = Path(argv[1])
     problem = output_problem(out, folder=True)
     if problem:
-        _emit({"error": _sentence(f"The job's output folder cannot be written: {problem}")})
+        emit_line({"error": _sentence(f"The job's output folder cannot be written: {problem}")})
         return 2
-    return run_and_write(lambda: json.loads(Path(argv[0]).read_text()), out, _emit)
+    return run_and_write(lambda: json.loads(Path(argv[0]).read_text()), out, emit_line)
 
 
 if __name__ == "__main__":

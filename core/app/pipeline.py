@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,12 @@ from ..progress import CancelCheck, Cancelled, Progress, never_cancel, no_progre
 from ..stages.bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2_phase
 from ..stages.naming import ClassBasis, NamingError
 from .results import CharacterSection, PipelineResult, flipped_loops
+
+if TYPE_CHECKING:  # the stages are imported where they run (a light import of the Pipeline)
+    from ..stages.cuts import HarmonicCut
+    from ..stages.homology import Topology
+    from ..stages.spectrum import SpectralProblem, Spectrum
+    from ..stages.zeroset import ZeroSurface
 
 __all__ = ["CROSSINGS", "CharacterSection", "Pipeline", "PipelineResult", "check_crossings",
            "flipped_loops", "run_pipeline"]
@@ -76,7 +82,7 @@ class Pipeline:
         self.default_flip = default_flip
         self.crossings = check_crossings(crossings)
         self._bundles: dict[Class, Bundle] = {}
-        self._problems: dict[tuple, Any] = {}
+        self._problems: dict[tuple, SpectralProblem] = {}
         self._zero_sets: dict[tuple, tuple[np.ndarray, Any]] = {}
         self.timings: dict[str, float] = {}
 
@@ -94,7 +100,7 @@ class Pipeline:
         return out
 
     @staticmethod
-    def _check_eigen(prob: Any, eigen: int, order: int) -> int:
+    def _check_eigen(prob: SpectralProblem, eigen: int, order: int) -> int:
         """The number of eigenpairs ``prob`` gives (:func:`..stages.spectrum.max_eigenpairs`),
         after checking that eigenfunction index ``eigen`` is below it (one-line error)."""
         from ..stages.spectrum import max_eigenpairs
@@ -124,7 +130,7 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stage 1
     @cached_property
-    def topology(self) -> Any:
+    def topology(self) -> Topology:
         """Stage 1: H_1(M;Z), Betti numbers, Z2 and integer cocycles (computed once), checked
         against the H_1 the domain declares it must have (``info["expected_h1"]``), if any."""
         from ..stages.homology import compute_topology
@@ -194,7 +200,7 @@ class Pipeline:
         return self._bundles[h]
 
     # ------------------------------------------------------------------ stage 4
-    def _problem(self, key: tuple, bundle: Bundle, order: int) -> Any:
+    def _problem(self, key: tuple, bundle: Bundle, order: int) -> SpectralProblem:
         from ..stages.spectrum import SpectralProblem
 
         if key not in self._problems:
@@ -205,7 +211,7 @@ class Pipeline:
                 self.mesh, bundle.psi(order), order=order, solver=self.solver))
         return self._problems[key]
 
-    def _lowest(self, prob: Any, k: int) -> Any:
+    def _lowest(self, prob: SpectralProblem, k: int) -> Spectrum:
         """``prob.lowest(k)`` timed as ``spectrum`` and split into ``factorization`` (of A − σB,
         once per problem) and ``eigensolve`` (the rest), so reports show where time goes."""
         f0 = prob.timer.factor
@@ -219,7 +225,7 @@ class Pipeline:
                                       + time.perf_counter() - t0 - fact)
         return out
 
-    def spectrum(self, h: Class, order: int = 1, k: int = 10) -> Any:
+    def spectrum(self, h: Class, order: int = 1, k: int = 10) -> Spectrum:
         """Stage 4: the lowest k eigenpairs of the bundle Laplacian (P1 or P2), every copy of
         the k-th eigenvalue included; the factorization is kept for larger k."""
         h = tuple(int(x) for x in h)
@@ -292,7 +298,7 @@ class Pipeline:
 
     def character_spectrum(self, free: list[float] | None = None,
                            torsion: list[int] | None = None, order: int = 1,
-                           k: int = 10) -> Any:
+                           k: int = 10) -> Spectrum:
         """Stage 4 for a complex flat bundle (:meth:`character_bundle`); the Laplacian is
         Hermitian (§8)."""
         key = (*self._character_key(free, torsion), int(order))
@@ -352,7 +358,7 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stage 5
     def surface(self, h: Class, order: int = 1, k: int = 10, eigen: int = 0,
-                crossings: str | None = None) -> Any:
+                crossings: str | None = None) -> ZeroSurface:
         """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations,
         with its near-crossings resolved unless ``crossings`` (default
         :attr:`crossings`) is ``"raw"`` (:meth:`_resolved`). Extracted once per class,
@@ -384,7 +390,8 @@ class Pipeline:
         return self._zero_set((h, int(order), int(eigen), mode), vec,
                               lambda: self._resolved(h, order, k, eigen, vec))
 
-    def _resolved(self, h: Class, order: int, k: int, eigen: int, vec: np.ndarray) -> Any:
+    def _resolved(self, h: Class, order: int, k: int, eigen: int, vec: np.ndarray
+                  ) -> ZeroSurface:
         """The zero set of ``vec`` with its near-crossings decided
         (:func:`..stages.crossings.resolve_section`; the factors, solved only when asked for,
         are the generators' lowest eigenfunctions when ``vec`` is the lowest of a class that
@@ -421,7 +428,7 @@ class Pipeline:
         surf.crossings = info
         return surf
 
-    def cut(self, h: Class, phi: float = 0.5) -> tuple[Any, Any]:
+    def cut(self, h: Class, phi: float = 0.5) -> tuple[ZeroSurface, HarmonicCut]:
         """The harmonic cut {u ≡ φ mod 1} of the class h (§10.3): (surface, potential).
         Raises :class:`..stages.cuts.CutError` when h has no integer lift."""
         from ..stages.cuts import cut_surface, harmonic_potential, integer_lift

@@ -9,12 +9,17 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..atomic import atomic_path
 from ..mesh.tetmesh import TetMesh
+
+if TYPE_CHECKING:
+    from ..stages.homology import Topology
+    from ..stages.naming import ClassBasis
+    from ..stages.spectrum import Spectrum
 
 __all__ = ["atomic_path", "dumps", "jsonable", "spectrum_report", "topology_summary"]
 
@@ -44,7 +49,7 @@ def dumps(data: Any, indent: int | None = None) -> str:
     return json.dumps(jsonable(data), indent=indent, allow_nan=False)
 
 
-def topology_summary(mesh: TetMesh, topo: Any, basis: Any = None) -> dict:
+def topology_summary(mesh: TetMesh, topo: Topology, basis: ClassBasis | None = None) -> dict:
     """The ``flatbundle info --json`` contract keys; with a basis also ``generators`` (names)
     and ``loops`` (the loop names classes are measured on)."""
     from ..stages.fem import volume
@@ -78,7 +83,7 @@ def _rel_gap(a: float, b: float) -> float:
     return abs(b - a) / max(abs(a), abs(b), 1e-300)
 
 
-def spectrum_report(spec: Any, eigen: int | None = None) -> dict:
+def spectrum_report(spec: Spectrum, eigen: int | None = None) -> dict:
     """Eigenvalue keys of ``spectrum``/``run``/``surface``: with ``eigen`` also its value,
     ``eigenvalue_gap`` (relative gap to the next one) and, when a neighbour is nearly equal
     (:data:`NEAR_DEGENERATE`), ``eigenvalue_near`` (its index) and ``eigenvalue_note``."""

@@ -5,13 +5,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..mesh.tetmesh import TetMesh
 from ..stages.bundle import Bundle
 from ..stages.naming import ClassBasis
+
+if TYPE_CHECKING:  # the stages' result types, imported where they are made
+    from ..stages.homology import Topology
+    from ..stages.nodal import NodalCurves
+    from ..stages.spectrum import Spectrum
+    from ..stages.zeroset import ZeroSurface
 
 Class = tuple[int, ...]
 
@@ -22,13 +28,13 @@ class CharacterSection:
     complex bundle) or ``surface`` (a real one). ``multiplicity`` > 1: the eigenvalue is
     degenerate and this is one vector of its eigenspace, whose nodal sets differ."""
 
-    spectrum: Any
+    spectrum: Spectrum
     bundle: Bundle
     eigen: int
     vector: np.ndarray
     multiplicity: int = 1
-    curves: Any = None
-    surface: Any = None
+    curves: NodalCurves | None = None
+    surface: ZeroSurface | None = None
 
     @property
     def degenerate(self) -> bool:
@@ -48,13 +54,13 @@ class PipelineResult:
     """Everything one run produced; :meth:`report` is the JSON-able summary."""
 
     mesh: TetMesh
-    topology: Any
+    topology: Topology
     basis: ClassBasis
     holonomy: Class
     bundle: Bundle
-    spectrum: Any
+    spectrum: Spectrum
     eigen: int
-    surface: Any = None
+    surface: ZeroSurface | None = None
     timings: dict[str, float] = field(default_factory=dict)
 
     @property

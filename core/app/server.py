@@ -32,7 +32,7 @@ from typing import TextIO
 import numpy as np
 
 from ..progress import CancelCheck, Progress
-from .job import _emit, open_pipeline, run_and_write
+from .job import emit_line, open_pipeline, run_and_write
 from .pipeline import Pipeline
 from .sources import Source
 from .watchdog import remove_runner_folder, start_watchdog
@@ -184,19 +184,19 @@ def handle(line: str, workdir: Path, cache: SourceCache, stdout: TextIO) -> bool
     except ValueError:
         req = None
     if not isinstance(req, dict):
-        _emit({"id": None, "error": "The request is not a JSON object."}, stdout)
+        emit_line({"id": None, "error": "The request is not a JSON object."}, stdout)
         return True
     if req.get("quit"):
         return False
     rid, spec = req.get("id"), req.get("spec")
     if not isinstance(rid, str) or not _REQUEST_ID.fullmatch(rid):
-        _emit({"id": rid if isinstance(rid, str | int) else None,
+        emit_line({"id": rid if isinstance(rid, str | int) else None,
                "error": "The request needs an id of letters, digits, '.', '_' or '-'."}, stdout)
         return True
     if not isinstance(spec, dict):
-        _emit({"id": rid, "error": "The request has no job spec."}, stdout)
+        emit_line({"id": rid, "error": "The request has no job spec."}, stdout)
         return True
-    run_and_write(lambda: spec, workdir / rid, lambda obj: _emit({"id": rid, **obj}, stdout),
+    run_and_write(lambda: spec, workdir / rid, lambda obj: emit_line({"id": rid, **obj}, stdout),
                   sources=cache)
     return True
 
@@ -211,7 +211,7 @@ def serve(workdir: Path, stdin: TextIO | None = None, stdout: TextIO | None = No
     if parent_watch:
         watch_parent(workdir=workdir)
     cache = SourceCache()
-    _emit({"ready": True, "pid": os.getpid()}, stdout)
+    emit_line({"ready": True, "pid": os.getpid()}, stdout)
     while True:
         line = stdin.readline()
         if not line:  # end of stdin: the parent closed the pipe or died

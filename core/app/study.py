@@ -35,12 +35,16 @@ import itertools
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .adaptive import TOPOLOGY_KEYS, adaptive_source
 from .pipeline import flipped_loops
+
+if TYPE_CHECKING:
+    from ..stages.naming import ClassBasis
+    from .pipeline import Pipeline
 
 #: the link and knot presets of the study
 STUDY_PRESETS = ("hopf-link", "whitehead-link", "borromean-rings", "torus-link-2-4", "trefoil",
@@ -58,12 +62,12 @@ def all_classes(n: int) -> list[tuple[int, ...]]:
     return [h for h in itertools.product((0, 1), repeat=n) if any(h)]
 
 
-def short_name(basis: Any, h: tuple[int, ...]) -> str:
+def short_name(basis: ClassBasis, h: tuple[int, ...]) -> str:
     """The loops a class flips around, joined by '+' ("A+B")."""
     return "+".join(flipped_loops(basis, h)) or basis.name_of(h)
 
 
-def product_correlation(pipe: Any, h: tuple[int, ...], order: int, k: int, eigen: int
+def product_correlation(pipe: Pipeline, h: tuple[int, ...], order: int, k: int, eigen: int
                         ) -> float | None:
     """|corr(f_h, Π_i f_{e_i})| over the generators e_i that h flips (None for fewer than 2):
     the volume-weighted correlation of the vertex values in each tet's trivialization (ψ_h =

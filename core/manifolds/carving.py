@@ -18,7 +18,7 @@ import numpy as np
 
 from ..mesh.locate import locate_points
 from ..mesh.tetmesh import MeshError, TetMesh
-from .dodecahedral import DODECAHEDRAL, DODECAHEDRAL_H1, _inradius_of, dodecahedral_space
+from .dodecahedral import DODECAHEDRAL, DODECAHEDRAL_H1, dodecahedral_space, inradius_of
 
 __all__ = ["carve", "carved_dodecahedral", "disc_cocycle", "meridian_in", "tube_inside"]
 
@@ -140,7 +140,7 @@ def carved_dodecahedral(base: str, m: int, curve: str = "unknot", radius: float 
     from .levelset import carve_levelset, tube_distance
 
     mesh = dodecahedral_space(DODECAHEDRAL[base], m)
-    d = _inradius_of(base)
+    d = inradius_of(base)
     curves = _fit_curve(curve, radius * d)
     if method == "smooth":
         out = carve_levelset(mesh, tube_distance(curves, tube_radius * d),

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..mesh.tetmesh import TetMesh
 from .carving import carved_dodecahedral, meridian_in
-from .dodecahedral import DODECAHEDRAL, _dodecahedron_volume, _inradius_of, dodecahedral_space
+from .dodecahedral import DODECAHEDRAL, dodecahedral_space, dodecahedron_volume, inradius_of
 from .platycosms import PLATYCOSMS, platycosm, torus3_unknot, torus3_unknot_smooth
 
 __all__ = ["CARVED", "CARVE_DEFAULT", "DODECAHEDRAL", "GLUED", "PLATYCOSMS", "glued_domain",
@@ -92,13 +92,13 @@ def glued_domain(name: str, resolution: int | str | None = None, carve_params: d
         mesh, curves = carved_dodecahedral(base, int(res), cp["curve"], float(cp["radius"]),
                                            float(cp["tube_radius"]), info=info,
                                            method=str(cp["method"]))
-        d = _inradius_of(base)
+        d = inradius_of(base)
         loops = [meridian_in(mesh, c, float(cp["tube_radius"]) * d) for c in curves]
         names = ["K"] if len(curves) == 1 else [chr(65 + i) for i in range(len(curves))]
         from ..meshing import knots as kn
 
         r = float(cp["tube_radius"]) * d
-        expected = _dodecahedron_volume(d) - sum(np.pi * r * r * kn.curve_length(c)
+        expected = dodecahedron_volume(d) - sum(np.pi * r * r * kn.curve_length(c)
                                                  for c in curves)
         info["carve"] = cp
     else:
@@ -119,8 +119,8 @@ def glued_domain(name: str, resolution: int | str | None = None, carve_params: d
             expected = (float(mesh.euclidean_volumes.sum()) if name == "torus3-unknot"
                         else 1 - 2 * np.pi**2 * 0.25 * 0.09**2)
         if name in DODECAHEDRAL:
-            d = _inradius_of(name)
-            expected = _dodecahedron_volume(d)
+            d = inradius_of(name)
+            expected = dodecahedron_volume(d)
     surfaces = []
     if not mesh.closed:  # the carved object's surface (interior to the fundamental domain)
         used, F = np.unique(mesh.boundary_faces, return_inverse=True)

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from ..mesh.metric import EUCLIDEAN, hyperbolic_klein, spherical_gnomonic
 from ..mesh.tetmesh import TetMesh
 from .gluing import Pairing, glue
-from .platycosms import _grid_corners
+from .platycosms import grid_corners
 
 __all__ = ["DODECAHEDRAL", "dodecahedral_space", "dodecahedron_inradius", "klein_to_poincare"]
 
@@ -66,7 +66,7 @@ def _simplex_subdivision(m: int) -> tuple[np.ndarray, np.ndarray]:
     """Edgewise (Freudenthal) subdivision of a tet into m³ tets: barycentric coordinates (p,4)
     of the lattice points and the (m³,4) sub-tets. Its restriction to every face is the
     uniform subdivision of the triangle, so neighbouring tets conform whatever their order."""
-    corners, _ = _grid_corners((m, m, m), "kuhn")
+    corners, _ = grid_corners((m, m, m), "kuhn")
     inside = ((corners[..., 0] >= corners[..., 1]) & (corners[..., 1] >= corners[..., 2])).all(1)
     corners = corners[inside]
     pts, inv = np.unique(corners.reshape(-1, 3), axis=0, return_inverse=True)
@@ -163,13 +163,13 @@ def _half_of(normals: np.ndarray) -> np.ndarray:
     return normals[keep]
 
 
-def _inradius_of(name: str) -> float:
+def inradius_of(name: str) -> float:
     """Model-coordinate inradius of the dodecahedron of a dodecahedral space preset."""
     return {"poincare-sphere": dodecahedron_inradius("spherical"),
             "seifert-weber": dodecahedron_inradius("hyperbolic"), "rp3": 1.0}[name]
 
 
-def _dodecahedron_volume(d: float) -> float:
+def dodecahedron_volume(d: float) -> float:
     """Euclidean volume of the regular dodecahedron of inradius d: (1/3) d × total face area."""
     verts, normals, faces = _dodecahedron()
     p = verts[faces] * d  # (12,5,3)

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..mesh.metric import EUCLIDEAN
-from ..mesh.structured import _kuhn_offsets
+from ..mesh.structured import kuhn_offsets
 from ..mesh.tetmesh import TetMesh
 from .gluing import Pairing, glue
 
@@ -47,11 +47,11 @@ def _cube24_offsets() -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
-def _grid_corners(n3: tuple[int, int, int], pattern: str) -> tuple[np.ndarray, int]:
+def grid_corners(n3: tuple[int, int, int], pattern: str) -> tuple[np.ndarray, int]:
     """Integer corners (m,4,3) of the tets of an n0×n1×n2 grid, and the integer cell size."""
     cells = np.stack(np.meshgrid(*[np.arange(k) for k in n3], indexing="ij"), -1).reshape(-1, 3)
     if pattern == "kuhn":
-        off, s = _kuhn_offsets(), 1
+        off, s = kuhn_offsets(), 1
     elif pattern == "cube24":
         off, s = _cube24_offsets(), 2
     else:
@@ -89,7 +89,7 @@ def platycosm(kind: str, n: int | tuple[int, int, int] = 4,
         raise ValueError("the quarter-turn space needs a square cross-section in x, y")
     if kind == "hantzsche-wendt" and (n3[0] % 2 or n3[1] % 2):
         raise ValueError("the Hantzsche-Wendt gluing needs an even number of cells in x and y")
-    corners, s = _grid_corners(n3, pattern)
+    corners, s = grid_corners(n3, pattern)
     N = np.array(n3) * s  # box [0,N] in integer units
     h = L / N
     origin = np.zeros(3) if kind in ("torus3", "hantzsche-wendt") else np.array(
@@ -155,8 +155,9 @@ def torus3_unknot(n: int = 16, R: float = 0.25, r: float = 0.09) -> TetMesh:
 def torus3_unknot_smooth(size: float = 0.06, R: float = 0.25, r: float = 0.09) -> TetMesh:
     """The unit 3-torus minus the smooth solid torus (core circle of radius R about
     (1/2, 1/2, 1/2) in the plane z = 1/2, tube radius r), meshed by gmsh with periodic opposite
-    faces (:func:`.gmsh_mesher.periodic_cube_minus_torus`, target edge ``size``) and glued by the
-    translations e_x, e_y, e_z. H_1 = Z⁴; volume 1 − 2π²Rr² up to the surface chord error."""
+    faces (:func:`..meshing.gmsh_bridge.periodic_cube_minus_torus`, target edge ``size``) and
+    glued by the translations e_x, e_y, e_z. H_1 = Z⁴; volume 1 − 2π²Rr² up to the surface
+    chord error."""
     from ..meshing.gmsh_bridge import periodic_cube_minus_torus
 
     pts, tets = periodic_cube_minus_torus(size, R, r)

@@ -9,7 +9,7 @@ import numpy as np
 from .local import EDGE_OF, LOCAL_EDGES, LOCAL_FACES
 
 
-def _group_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def group_keys(key: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``np.unique(key, return_inverse=True)`` of an int64 array, with the stable sort order and
     the start of each group in it: ``(ukey, inv, order, starts)``, ``key[order[starts]] ==
     ukey``; equal keys keep their input order (one sort, no second pass). When the keys leave
@@ -41,7 +41,7 @@ def _pack(a: np.ndarray, n: int) -> np.ndarray:
     return key
 
 
-def _unpack(ukey: np.ndarray, n: int, w: int) -> np.ndarray:
+def unpack(ukey: np.ndarray, n: int, w: int) -> np.ndarray:
     uniq = np.empty((len(ukey), w), dtype=np.int64)
     for j in range(w - 1, -1, -1):
         uniq[:, j] = ukey % n
@@ -49,7 +49,7 @@ def _unpack(ukey: np.ndarray, n: int, w: int) -> np.ndarray:
     return uniq
 
 
-def _unique_rows(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def unique_rows(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Unique rows (lexicographic) of an int array with entries in [0, n), and the inverse map.
 
     Rows are packed into one int64 key when n**width fits, so the sort is one-dimensional;
@@ -57,33 +57,33 @@ def _unique_rows(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     is packed with the last column (the same lexicographic order)."""
     w = a.shape[1]
     if float(n) ** w < 2.0**62:
-        ukey, inv, _, _ = _group_keys(_pack(a, n))
-        return _unpack(ukey, n, w), inv
-    head, hinv = _unique_rows(a[:, :-1], n)
+        ukey, inv, _, _ = group_keys(_pack(a, n))
+        return unpack(ukey, n, w), inv
+    head, hinv = unique_rows(a[:, :-1], n)
     if float(len(head)) * n < 2.0**62:
-        ukey, inv, _, _ = _group_keys(hinv * n + a[:, -1])
+        ukey, inv, _, _ = group_keys(hinv * n + a[:, -1])
         return np.column_stack([head[ukey // n], ukey % n]), inv
     uniq, inv = np.unique(a, axis=0, return_inverse=True)  # pragma: no cover (> 2**31 rows)
     return uniq, inv.ravel()
 
 
-def _group_rows(cols: list[np.ndarray], n: int, limit: float = 2.0**62):
-    """:func:`_group_keys` of the rows given as columns (entries in [0, n)): ``(unique rows,
+def group_rows(cols: list[np.ndarray], n: int, limit: float = 2.0**62):
+    """:func:`group_keys` of the rows given as columns (entries in [0, n)): ``(unique rows,
     inv, order, starts)``; packed into one key when ``n**width < limit``, else ranked by
-    :func:`_unique_rows` first (the same rows and order)."""
+    :func:`unique_rows` first (the same rows and order)."""
     w = len(cols)
     if float(n) ** w < limit:
         key = cols[0].ravel().astype(np.int64)
         for c in cols[1:]:
             key = key * n + c.ravel()
-        ukey, inv, order, starts = _group_keys(key)
-        return _unpack(ukey, n, w), inv, order, starts
-    uniq, inv = _unique_rows(np.stack([c.ravel() for c in cols], axis=1), n)
-    _, inv, order, starts = _group_keys(inv)
+        ukey, inv, order, starts = group_keys(key)
+        return unpack(ukey, n, w), inv, order, starts
+    uniq, inv = unique_rows(np.stack([c.ravel() for c in cols], axis=1), n)
+    _, inv, order, starts = group_keys(inv)
     return uniq, inv, order, starts
 
 
-def _sorted_columns(cols: list[np.ndarray]) -> list[np.ndarray]:
+def sorted_columns(cols: list[np.ndarray]) -> list[np.ndarray]:
     """Elementwise sort of 2 or 3 equal-shape int arrays (a sorting network: far faster than
     ``np.sort`` along a short last axis)."""
     if len(cols) == 2:
@@ -127,7 +127,7 @@ def triangle_slot_keys(cols: np.ndarray, perm: np.ndarray, n: int,
     """(m,4) key ``e*n + c`` of local face i (opposite local vertex i) of every tet, with e the
     id of its edge (a, b) and a < b < c: edge ids are lexicographic, so the keys order the
     triangles as (a, b, c) do, and they stay small enough to sort with their positions
-    (:func:`_group_keys`). From :func:`sorted_rows`: the face dropping sorted position r is
+    (:func:`group_keys`). From :func:`sorted_rows`: the face dropping sorted position r is
     opposite local vertex perm[t, r]."""
     flat = tet_edges.ravel()
     base = 6 * np.arange(len(perm), dtype=np.int64)

@@ -16,7 +16,7 @@ from .tetmesh import TetMesh
 _PERMS = np.array(list(itertools.permutations(range(3))), dtype=np.int64)
 
 
-def _kuhn_offsets() -> np.ndarray:
+def kuhn_offsets() -> np.ndarray:
     """(6,4,3) integer corner offsets of the 6 Kuhn tets of the unit cube."""
     out = np.zeros((6, 4, 3), dtype=np.int64)
     for k, p in enumerate(_PERMS):
@@ -29,7 +29,7 @@ def _kuhn_offsets() -> np.ndarray:
 def _grid(n: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray]:
     """Integer corner coordinates (m,4,3) of all Kuhn tets of an n0 x n1 x n2 grid."""
     cells = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
-    off = _kuhn_offsets()
+    off = kuhn_offsets()
     corners = cells[:, None, None, :] + off[None]  # (cells,6,4,3)
     return corners.reshape(-1, 4, 3), cells
 

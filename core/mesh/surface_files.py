@@ -3,7 +3,7 @@ either endianness) and ``.off``; polygons are fan-triangulated.
 
 :func:`read_surface_file` returns ``(V (n,3) float64, F (k,3) int64)``; STL triangles carry no
 shared vertices, so coincident corners are merged (exactly equal coordinates). Bad files raise
-:class:`..tetmesh.MeshError` with one line naming the file and what is wrong.
+:class:`.errors.MeshError` with one line naming the file and what is wrong.
 """
 
 from __future__ import annotations

@@ -36,17 +36,17 @@ from .local import FACE_EDGES, LOCAL_EDGES, LOCAL_FACES  # noqa: F401 (the conve
 from .manifold import manifold_defects
 from .metric import EUCLIDEAN, Metric
 from .rows import (
-    _group_keys,
-    _group_rows,
-    _sorted_columns,
-    _unique_rows,
-    _unpack,
     edge_slot_keys,
+    group_keys,
+    group_rows,
+    sorted_columns,
     sorted_rows,
     triangle_slot_keys,
+    unique_rows,
+    unpack,
 )
 from .starlinks import VertexStars, edge_star_links, vertex_stars
-from .volumes import _edge_rows, _edge_vectors, _longest_edges, _volumes, signed_volumes
+from .volumes import edge_rows, edge_vectors, longest_edges, signed_volumes, volumes_from_edges
 
 #: glued triangles are congruent when their edge lengths in the two tets agree to this
 #: fraction of the longest (the presets' fundamental domains agree to round-off)
@@ -129,10 +129,10 @@ class TetMesh:
                                              "repeat a vertex (they are flat)"),
                               "remesh the domain; for a glued manifold refine the fundamental "
                               "domain so that vertex ids form a simplicial complex")
-        d = _edge_vectors(corner_coords) if glued else _edge_rows(points, tets)
-        vol = _volumes(*d)
+        d = edge_vectors(corner_coords) if glued else edge_rows(points, tets)
+        vol = volumes_from_edges(*d)
         # flat relative to the tet's own size (its longest edge), whatever the mesh's extent
-        tiny = np.abs(vol) <= 1e-12 * _longest_edges(*d) ** 3
+        tiny = np.abs(vol) <= 1e-12 * longest_edges(*d) ** 3
         if tiny.any():
             raise _tet_defect(np.flatnonzero(tiny), corners(),
                               ("has zero volume (degenerate)", "have zero volume (degenerate)"),
@@ -212,7 +212,7 @@ class TetMesh:
         _, _, order, starts = self._triangles
         counts = np.diff(starts, append=order.size)
         if counts.max() > 2:  # a non-manifold triangle (reported later): compare rows
-            _, inv_u = _unique_rows(self._sorted_rows[0].T, self.n_vertices)
+            _, inv_u = unique_rows(self._sorted_rows[0].T, self.n_vertices)
             n_same = np.bincount(inv_u)
             dup = np.flatnonzero(n_same[inv_u] > 1)
         else:
@@ -254,17 +254,17 @@ class TetMesh:
     @cached_property
     def _triangles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(triangles, tet_triangles, order, starts): ``order`` lists the (tet, local face)
-        slots ``4*t + i`` grouped by triangle, tets ascending (:func:`_group_keys`)."""
+        slots ``4*t + i`` grouped by triangle, tets ascending (:func:`group_keys`)."""
         n = self.n_vertices
         if float(n) * len(self.edges) < 2.0**62:
-            ukey, inv, order, starts = _group_keys(
+            ukey, inv, order, starts = group_keys(
                 triangle_slot_keys(*self._sorted_rows, n, self.tet_edges).ravel())
             tri = np.empty((len(ukey), 3), dtype=np.int64)
             tri[:, :2] = self.edges[ukey // n]
             tri[:, 2] = ukey % n
             return tri, inv.reshape(-1, 4), order, starts
-        cols = _sorted_columns([self.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
-        uniq, inv, order, starts = _group_rows(cols, n)
+        cols = sorted_columns([self.tets[:, LOCAL_FACES[:, j]] for j in range(3)])
+        uniq, inv, order, starts = group_rows(cols, n)
         return uniq, inv.reshape(-1, 4), order, starts
 
     @cached_property
@@ -334,8 +334,8 @@ class TetMesh:
         """(edges, tet_edges, order, starts): ``order`` lists the slots ``6*t + j`` grouped by
         edge, tets ascending (the first of each group: the lowest node of the edge star)."""
         n = self.n_vertices
-        ukey, inv, order, starts = _group_keys(edge_slot_keys(*self._sorted_rows, n).ravel())
-        return _unpack(ukey, n, 2), inv.reshape(-1, 6), order, starts
+        ukey, inv, order, starts = group_keys(edge_slot_keys(*self._sorted_rows, n).ravel())
+        return unpack(ukey, n, 2), inv.reshape(-1, 6), order, starts
 
     @property
     def edges(self) -> np.ndarray:

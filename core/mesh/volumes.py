@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def _edge_vectors(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def edge_vectors(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """x1-x0, x2-x0, x3-x0 of (m,4,3) corners, each as (3,m) contiguous coordinate rows."""
     d = corners[:, 1:, :] - corners[:, :1, :]
     return tuple(np.ascontiguousarray(d[:, k, :].T) for k in range(3))
 
 
-def _edge_rows(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_edge_vectors` of ``points[tets]`` without forming the (m,4,3) corners."""
+def edge_rows(points: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`edge_vectors` of ``points[tets]`` without forming the (m,4,3) corners."""
     pt, tt = np.ascontiguousarray(points.T), np.ascontiguousarray(tets.T)
     x0 = pt[:, tt[0]]
     return tuple(pt[:, tt[k]] - x0 for k in range(1, 4))
@@ -23,17 +23,17 @@ def signed_volumes(corners: np.ndarray) -> np.ndarray:
     """Signed Euclidean volumes det[x1-x0, x2-x0, x3-x0]/6 of tets given as (m,4,3) corners:
     d1 · (d2 × d3) in passes over contiguous coordinate rows, summed as (x + z) + y (the order
     of the former ``einsum``: the same bits on numpy 1.24, 1.26 and 2.3)."""
-    return _volumes(*_edge_vectors(corners))
+    return volumes_from_edges(*edge_vectors(corners))
 
 
-def _volumes(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+def volumes_from_edges(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     cx = b[1] * c[2] - b[2] * c[1]
     cy = b[2] * c[0] - b[0] * c[2]
     cz = b[0] * c[1] - b[1] * c[0]
     return ((a[0] * cx + a[2] * cz) + a[1] * cy) / 6.0
 
 
-def _longest_edges(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+def longest_edges(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """(m,) longest of the six edge lengths, from the three edge vectors at corner 0."""
     def sq(u):
         return u[0] * u[0] + u[1] * u[1] + u[2] * u[2]

@@ -3,14 +3,14 @@
 A meshed domain is stored as ``<key>.npz`` (``points``, ``tets``, mesher ``seconds``) under
 :func:`cache_dir` / ``meshes``, ``$FLATBUNDLE_CACHE`` or ``~/.cache/flatbundle``; the key is a
 SHA-256 of ``CACHE_VERSION``, the meshing parameters (mesher and its version included) and the
-input surface (:func:`_cache_key`). An entry whose mesh passed validation holds the validated
+input surface (:func:`mesh_cache_key`). An entry whose mesh passed validation holds the validated
 (oriented) arrays and their ``validated_checksum`` (:func:`entry_checksum`, the digest
 :func:`..mesh.files.save_mesh` writes): a hit whose arrays still match it skips the manifold
 check (the domain's own checks, components, boundary and volume, still run); an entry without
 it, or whose arrays no longer match, is validated in full and, if it passes, rewritten with it;
 if it fails, the entry is removed with one warning and the domain is meshed again with the same
 parameters (only the mesher's own output, stored with its error, counts as the mesher's
-failure: :func:`_cached_mesh`).
+failure: :func:`cached_mesh`).
 
 Nothing in the cache can stop a run: a damaged entry (truncated, empty, not an archive) is
 removed and meshed again with one warning line; a folder that cannot be written means no
@@ -65,7 +65,7 @@ def cache_limit() -> int:
     return int(max(mb, 0.0) * 2**20)
 
 
-def _cache_key(V: np.ndarray, F: np.ndarray, params: dict) -> str:
+def mesh_cache_key(V: np.ndarray, F: np.ndarray, params: dict) -> str:
     h = hashlib.sha256()
     h.update(CACHE_VERSION.encode())
     h.update(json.dumps({k: params[k] for k in sorted(params) if k != "num_threads"},
@@ -228,7 +228,7 @@ def store_entry(path: Path, points: np.ndarray, tets: np.ndarray, seconds: float
     return True
 
 
-def _cached_mesh(path: Path, use_cache: bool, info: dict, seconds_key: str, mesh_fn,
+def cached_mesh(path: Path, use_cache: bool, info: dict, seconds_key: str, mesh_fn,
                  validate) -> TetMesh:
     """The validated mesh of the entry at ``path``, or of ``mesh_fn(stats)`` (then stored
     there). ``validate(points, tets, trusted) -> TetMesh`` raises :class:`MeshError`; with

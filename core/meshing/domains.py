@@ -1,11 +1,11 @@
 """Domains (stage 0): solids, complements in a box or a ball, knot and link complements.
 
-Meshers (``mesher=``): ``gmsh`` (:mod:`.gmsh_mesher`, a boundary-conforming Delaunay mesher) for
+Meshers (``mesher=``): ``gmsh`` (:mod:`.gmsh_bridge`, a boundary-conforming Delaunay mesher) for
 the *generated* clean surfaces — knot / link tubes in a box or a ball and solid tubes, the
 default there when gmsh loads (``auto``) — and fTetWild (``tetwild``) for arbitrary user surfaces
 (the default of :func:`solid_domain`, :func:`complement_in_box`, :func:`complement_in_ball`), and
 as the fallback where gmsh is missing (e.g. inside Blender). gmsh keeps the given triangles, so
-the box is triangulated at the target size (:func:`.gmsh_mesher.box_surface_grid`), the ball and
+the box is triangulated at the target size (:func:`.gmsh_bridge.box_surface_grid`), the ball and
 user surfaces are midpoint-subdivided (same polyhedron, same volume), and tubes are rebuilt with
 rings about ``GMSH_RING_RATIO`` × their circumferential spacing apart and, when thin next to the
 level's edge length h, fewer points per ring (:func:`tube_segments`: ring edge ≥
@@ -39,12 +39,12 @@ from ..mesh.errors import MesherTimeout
 from ..mesh.tetmesh import MeshError, TetMesh
 from ..progress import warn
 from . import knots as kn
-from .cache import _cache_key, _cached_mesh, cache_dir, replace_failed_entry
+from .cache import cache_dir, cached_mesh, mesh_cache_key, replace_failed_entry
 from .containers import BALL_SUBDIVISIONS, container_ball, container_box, icosphere_inradius
 from .isolated import ENV_LIMIT
 from .surfaces import (
-    _check_input_surface,
     box_surface,
+    check_input_surface,
     check_self_intersection,
     sphere_surface,
     surface_components,
@@ -118,11 +118,11 @@ def mesh_params(resolution: str | dict | None = None, **overrides) -> dict:
 def _tetrahedralize_cached(V, F, params: dict, use_cache: bool, info: dict, validate):
     from .tetwild import tetrahedralize_surface
 
-    key = _cache_key(V, F, params)
+    key = mesh_cache_key(V, F, params)
     path = cache_dir() / "meshes" / f"{key}.npz"
     info["cache_file"] = str(path)
     kw = {k: v for k, v in params.items() if k in _MESH_KEYS or k == "num_threads"}
-    return _cached_mesh(path, use_cache, info, "tetwild_seconds",
+    return cached_mesh(path, use_cache, info, "tetwild_seconds",
                         lambda st: tetrahedralize_surface(V, F, stats=st, **kw), validate)
 
 
@@ -159,15 +159,15 @@ def _gmsh_cached(outer, holes, size: float, params: dict, use_cache: bool, info:
             "gmsh": GMSH_VERSION}
     if background is not None:  # a size field (points, tets, sizes): part of the cache key
         pts, tets, h = (np.asarray(a) for a in background)
-        opts["background"] = _cache_key(np.column_stack([pts, h]), tets, {})
+        opts["background"] = mesh_cache_key(np.column_stack([pts, h]), tets, {})
     V = np.concatenate([np.asarray(a, float) for a, _ in [outer, *holes]])
     F = np.concatenate([np.asarray(b, np.int64) for _, b in [outer, *holes]])
     sizes = np.array([len(a) for a, _ in [outer, *holes]], dtype=np.float64)
-    key = _cache_key(np.concatenate([V, sizes[:, None].repeat(3, 1)]), F, opts)
+    key = mesh_cache_key(np.concatenate([V, sizes[:, None].repeat(3, 1)]), F, opts)
     path = cache_dir() / "meshes" / f"{key}.npz"
     info.update(cache_file=str(path), mesher="gmsh", gmsh_size=float(size), **{
         f"gmsh_{k}": v for k, v in options.items()})
-    return _cached_mesh(path, use_cache, info, "mesher_seconds", lambda st: mesh_region(
+    return cached_mesh(path, use_cache, info, "mesher_seconds", lambda st: mesh_region(
         outer, holes, size, algorithm=options["algorithm"],
         optimize=options["optimize"], threads=1, stats=st, background=background), validate)
 
@@ -317,7 +317,7 @@ def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = N
     V = np.asarray(V, float)
     F = np.asarray(F, np.int64)
     what = f"the surface of {name!r}"
-    vol = _check_input_surface(V, F, what)
+    vol = check_input_surface(V, F, what)
     if vol < 0:
         F = F[:, [0, 2, 1]]
         vol = -vol
@@ -353,7 +353,7 @@ def _obstacles(surfaces, name: str) -> tuple[np.ndarray, np.ndarray, float, int]
     for k, (V, F) in enumerate(surfaces):
         V = np.asarray(V, float)
         F = np.asarray(F, np.int64)
-        v = _check_input_surface(V, F, f"surface {k + 1} of {name!r}" if many
+        v = check_input_surface(V, F, f"surface {k + 1} of {name!r}" if many
                                  else f"the surface of {name!r}")
         if v < 0:
             F = F[:, [0, 2, 1]]

@@ -24,7 +24,7 @@ terminal output off, and leaves no gmsh state behind.
 
 :func:`periodic_cube_minus_torus` (issue 5) uses the OCC kernel: the box minus a solid torus,
 with opposite box faces made periodic (``setPeriodic`` with translations), so the faces'
-triangulations match and :func:`.gluing.glue` identifies them exactly.
+triangulations match and :func:`..manifolds.gluing.glue` identifies them exactly.
 """
 
 from __future__ import annotations
@@ -417,7 +417,7 @@ def periodic_cube_minus_torus(size: float, major: float = 0.25, minor: float = 0
     """The cube [0, side]³ minus the solid round torus (core circle of radius ``major`` in the
     plane z = center_z, tube radius ``minor``), meshed by gmsh's OCC kernel with opposite faces
     periodic (``setPeriodic`` by translations), so the triangulations of paired faces coincide
-    and :func:`.gluing.glue` makes the flat 3-torus minus a smooth unknot tube.
+    and :func:`..manifolds.gluing.glue` makes the flat 3-torus minus a smooth unknot tube.
 
     ``size``: target edge length (``Mesh.MeshSizeMax``; finer along the tube, 16 edges per
     circle from its curvature, ``Mesh.MeshSizeFromCurvature``). Returns

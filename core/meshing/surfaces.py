@@ -224,7 +224,7 @@ def _segment_hits_triangle(p, q, a, b, c, eps: float = 1e-12) -> np.ndarray:
     return ok & (u >= -tol) & (v >= -tol) & (u + v <= 1 + tol) & (t >= tol) & (t <= 1 - tol)
 
 
-def _check_input_surface(V, F, what: str) -> float:
+def check_input_surface(V, F, what: str) -> float:
     check_closed_surface(V, F, what)
     vol = kn.enclosed_volume(np.asarray(V, float), np.asarray(F))
     scale = float(np.ptp(np.asarray(V, float), axis=0).max())

@@ -33,7 +33,7 @@ from . import domains as dm
 from .containers import check_margin
 from .repair import flip_flat_triangles
 from .surfaces import (
-    _check_input_surface,
+    check_input_surface,
     check_self_intersection,
     check_surface_arrays,
     surface_components,
@@ -132,7 +132,7 @@ def check_user_surface(V: np.ndarray, F: np.ndarray, name: str) -> tuple[np.ndar
     """Run every input check on (V, F); return the faces oriented outward and the number of
     connected components. Raises :class:`MeshError` (one line) on the first failure."""
     what = f"the surface of {name!r}"
-    vol = _check_input_surface(V, F, what)
+    vol = check_input_surface(V, F, what)
     if vol < 0:
         F = F[:, [0, 2, 1]]
     check_self_intersection(V, F, what)

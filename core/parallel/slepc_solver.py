@@ -35,8 +35,8 @@ import numpy as np
 from ..errors import SolverError
 from ..mesh.tetmesh import TetMesh
 from ..stages.borth import fix_phase
-from ..stages.fem import _psi_array, element_matrices, tet_dofs
-from ..stages.spectrum import CLUSTER_RTOL, Spectrum, _Timer, checked_k, cluster_end, max_eigenpairs
+from ..stages.fem import element_matrices, psi_array, tet_dofs
+from ..stages.spectrum import CLUSTER_RTOL, Spectrum, Timer, checked_k, cluster_end, max_eigenpairs
 from .partition import partition
 from .petsc_env import import_slepc
 
@@ -77,7 +77,7 @@ class SlepcProblem:
         rank, size = comm.getRank(), comm.getSize()
         self.order, self.solver = int(order), solver
         dofs, n = tet_dofs(mesh, self.order)
-        ps = _psi_array(psi, self.order, mesh.n_tets)
+        ps = psi_array(psi, self.order, mesh.n_tets)
         self.cplx = ps is not None and np.iscomplexobj(ps)
         self.n = int(n)
         part = partition(mesh.corners.mean(axis=1), dofs, self.n, size)
@@ -108,7 +108,7 @@ class SlepcProblem:
         ok = dB > 0
         s = float(np.median(np.abs(dA[ok]) / np.abs(dB[ok]))) / max(self.n, 1) ** (2.0 / 3.0)
         self.sigma = -0.01 * (s if s > 0 else 1.0) if shift is None else float(shift)
-        self.timer = _Timer()
+        self.timer = Timer()
         self.assembly_seconds = time.perf_counter() - t0
         self._eps = None
         self._starts = 0

@@ -103,15 +103,15 @@ import scipy.sparse as sp
 
 from ..errors import Phrased
 from .borth import (
-    _canonical_clusters,
-    _emerge_steps,
-    _extend_cluster,
-    _groups,
-    _herm,
-    _orth,
-    _random_block,
-    _rayleigh_ritz,
+    canonical_clusters,
+    cluster_ranges,
+    emerge_steps,
+    extend_cluster,
     fix_phase,
+    herm,
+    orth,
+    random_block,
+    rayleigh_ritz,
     relative_residuals,
 )
 
@@ -243,7 +243,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
         V2[:, :cap], BV2[:, :cap], T2[:cap, :cap] = V, BV, T
         V, BV, T, cap = V2, BV2, T2, new
 
-    Q, BQ = _random_block(rng, n, p, dtype, V[:, :0], BV[:, :0], B)
+    Q, BQ = random_block(rng, n, p, dtype, V[:, :0], BV[:, :0], B)
     r_rank = Q.shape[1]  # random directions introduced so far (start, refills, growth)
     na, pn = 0, Q.shape[1]  # V[:, :na] applied (S V known), V[:, na:na+pn] pending
     V[:, :pn], BV[:, :pn] = Q, BQ
@@ -265,10 +265,10 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
         stats["block_solves"] += 1
         stats["columns"] += pn
         steps += 1
-        Q, BQ, C, R = _orth(W, V[:, :m], BV[:, :m], B, ref=np.linalg.norm(W, axis=0),
+        Q, BQ, C, R = orth(W, V[:, :m], BV[:, :m], B, ref=np.linalg.norm(W, axis=0),
                             drop=_OPTS["drop"])
         if Q.shape[1] < p:  # rank-deficient remainder: refill with random directions
-            Z, BZ = _random_block(rng, n, p - Q.shape[1], dtype, np.hstack([V[:, :m], Q]),
+            Z, BZ = random_block(rng, n, p - Q.shape[1], dtype, np.hstack([V[:, :m], Q]),
                                   np.hstack([BV[:, :m], BQ]), B)
             r_rank += Z.shape[1]
             R = np.vstack([R, np.zeros((Z.shape[1], pn), dtype=R.dtype)])
@@ -282,7 +282,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
         na, pn = m, pnew
 
         # ---------------------------------------- Ritz pairs of S on span V[:, :na]
-        theta, U = np.linalg.eigh(_herm(T[:na, :na]))
+        theta, U = np.linalg.eigh(herm(T[:na, :na]))
         # descending; a positive-stride copy, else every product with U (restarts, ‖B y‖, the
         # final Ritz vectors) leaves BLAS for numpy's loop: 6x slower at n = 40k
         theta, U = theta[::-1], np.ascontiguousarray(U[:, ::-1])
@@ -290,7 +290,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
         lam = np.full(na, np.inf)
         pos = theta > 0
         lam[pos] = sigma + 1.0 / theta[pos]
-        kk = _extend_cluster(lam, k, lim, rtol_cluster, scale)
+        kk = extend_cluster(lam, k, lim, rtol_cluster, scale)
         w = kk  # target: extend to a usable gap
         while w < min(lim, 2 * kk + p) and theta[w] >= (1 - _OPTS["gap"]) * theta[w - 1]:
             w += 1
@@ -316,7 +316,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
             sat = None
             unsettled = np.flatnonzero(rho_si > _OPTS["early_rho"])
             ns = int(unsettled[0]) if unsettled.size else w
-            for i, j in _groups(lam[:ns], _OPTS["early_rtol"], scale):
+            for i, j in cluster_ranges(lam[:ns], _OPTS["early_rtol"], scale):
                 if j - i >= r_rank:
                     sat = (j - i, i)
             converged = bool((rho <= tol).all())
@@ -335,13 +335,13 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
                 raise NoConvergence(f"residuals stagnate at {worst:.1e} after {steps} "
                                     "steps (round-off: A − σB too ill-conditioned?)", stats)
             if sat is None and converged:
-                for i, j in _groups(lam[:kk], rtol_cluster, scale):
+                for i, j in cluster_ranges(lam[:kk], rtol_cluster, scale):
                     if j - i >= r_rank:
                         sat = (j - i, i)
             if sat is not None:  # grow: fresh random directions into the pending block
                 c, i = sat
                 add = max(c + int(_OPTS["grow_add"]) - r_rank, 1)
-                Z, BZ = _random_block(rng, n, add, dtype, V[:, :na + pn], BV[:, :na + pn], B)
+                Z, BZ = random_block(rng, n, add, dtype, V[:, :na + pn], BV[:, :na + pn], B)
                 ensure(na + pn + Z.shape[1] + p + 4)
                 V[:, na + pn:na + pn + Z.shape[1]] = Z
                 BV[:, na + pn:na + pn + Z.shape[1]] = BZ
@@ -351,15 +351,15 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
                 r_rank += Z.shape[1]
                 stats["injections"] += 1
                 last_inject = steps
-                d_after = _emerge_steps(theta[i] / theta[w] - 1.0, n)
+                d_after = emerge_steps(theta[i] / theta[w] - 1.0, n)
                 m_max = min(max(m_max, auto_dim(w)), n)
                 if verbose:
                     print(f"    cluster of {c} at {lam[i]:.10g} saturates the random "
                           f"directions: +{Z.shape[1]}, >= {d_after} more steps")
             elif converged and steps - last_inject >= d_after:
-                lam_f, X, rho_f = _rayleigh_ritz(
+                lam_f, X, rho_f = rayleigh_ritz(
                     A, B, V[:, :na] @ U[:, :w], sigma=sigma,
-                    kk_of=lambda x: _extend_cluster(x, k, x.size, rtol_cluster, scale))
+                    kk_of=lambda x: extend_cluster(x, k, x.size, rtol_cluster, scale))
                 kk = lam_f.size
                 if rho_f.max() <= tol:
                     break
@@ -405,7 +405,7 @@ def block_shift_invert(A, B, k: int, solve: Callable[[np.ndarray], np.ndarray], 
                       " is the round-off floor of this pencil and shift (eps·cond(A − σB)); "
                       "eigenvalues are still accurate to about its square", RuntimeWarning,
                       stacklevel=2)
-    X = fix_phase(_canonical_clusters(X, lam_f, min(rtol_cluster, tol / 10), scale, seed))
+    X = fix_phase(canonical_clusters(X, lam_f, min(rtol_cluster, tol / 10), scale, seed))
     if not cplx:
         X = np.ascontiguousarray(X.real)
     rho_f = relative_residuals(A, B, X, lam_f, sigma)  # of the vectors returned
@@ -448,10 +448,10 @@ def _dense(A, B, k, sigma, rtol, seed, cplx, stats, t_start):
     """Small pencils: LAPACK on the dense matrices, same output conventions."""
     Ad = A.toarray() if sp.issparse(A) else np.array(A)
     Bd = B.toarray() if sp.issparse(B) else np.array(B)
-    lam, X = sla.eigh(_herm(Ad), _herm(Bd))
-    kk = _extend_cluster(lam, k, lam.size, rtol, abs(sigma))
+    lam, X = sla.eigh(herm(Ad), herm(Bd))
+    kk = extend_cluster(lam, k, lam.size, rtol, abs(sigma))
     lam, X = lam[:kk], X[:, :kk]
-    X = fix_phase(_canonical_clusters(X, lam, min(rtol, 1e-11), abs(sigma), seed))
+    X = fix_phase(canonical_clusters(X, lam, min(rtol, 1e-11), abs(sigma), seed))
     if not cplx:
         X = np.ascontiguousarray(X.real)
     rho = relative_residuals(A, B, X, lam, sigma)

@@ -14,7 +14,7 @@ import numpy as np
 import scipy.linalg as sla
 
 
-def _herm(M: np.ndarray) -> np.ndarray:
+def herm(M: np.ndarray) -> np.ndarray:
     return (M + M.conj().T) / 2
 
 
@@ -35,7 +35,7 @@ def _same(a: float, b: float, rtol: float, scale: float) -> bool:
     return abs(a - b) <= rtol * (max(abs(a), abs(b)) + scale)
 
 
-def _groups(lam: np.ndarray, rtol: float, scale: float) -> list[tuple[int, int]]:
+def cluster_ranges(lam: np.ndarray, rtol: float, scale: float) -> list[tuple[int, int]]:
     """Index ranges [i, j) of the clusters of the sorted values ``lam``."""
     out, i = [], 0
     while i < lam.size:
@@ -47,7 +47,7 @@ def _groups(lam: np.ndarray, rtol: float, scale: float) -> list[tuple[int, int]]
     return out
 
 
-def _extend_cluster(lam: np.ndarray, k: int, lim: int, rtol: float, scale: float) -> int:
+def extend_cluster(lam: np.ndarray, k: int, lim: int, rtol: float, scale: float) -> int:
     """Smallest k' ≥ k with λ_{k'} not in the cluster of λ_{k'−1} (k' ≤ lim)."""
     while k < lim and _same(lam[k - 1], lam[k], rtol, scale):
         k += 1
@@ -73,7 +73,7 @@ def _svqb(X: np.ndarray, BX: np.ndarray, drop: float = 1e-14):
     B-norms and D⁻¹ G D⁻¹ = U diag(w) Uᴴ, G = Xᴴ B X, Q = X D⁻¹ U w^(-1/2) over the directions
     with w > drop·max w, and X = Q R up to the dropped ones. Returns Q, BQ, R and the
     condition number of the scaled Gram matrix (a second pass is needed above ~1e4)."""
-    G = _herm(_ct(X) @ BX)
+    G = herm(_ct(X) @ BX)
     d = np.sqrt(np.maximum(np.real(np.diag(G)), 0.0))
     d[d == 0] = 1.0
     w, U = np.linalg.eigh(G / np.outer(d, d))
@@ -84,7 +84,7 @@ def _svqb(X: np.ndarray, BX: np.ndarray, drop: float = 1e-14):
     return X @ F, BX @ F, R, float(w.max() / w.min()) if w.size else 1.0
 
 
-def _orth(X: np.ndarray, V: np.ndarray, BV: np.ndarray, B, ref: np.ndarray | None = None,
+def orth(X: np.ndarray, V: np.ndarray, BV: np.ndarray, B, ref: np.ndarray | None = None,
           drop: float = 1e-12):
     """X = V C + Q R, Q B-orthonormal and B-orthogonal to V: CGS2 + SVQB, then (after strong
     cancellation, and always without ``ref``) one more CGS + SVQB round. ``ref``: column norms
@@ -119,13 +119,13 @@ def _orth(X: np.ndarray, V: np.ndarray, BV: np.ndarray, B, ref: np.ndarray | Non
     return Q, BQ, C, R
 
 
-def _random_block(rng, n: int, m: int, dtype, V: np.ndarray, BV: np.ndarray, B):
+def random_block(rng, n: int, m: int, dtype, V: np.ndarray, BV: np.ndarray, B):
     """m fresh random directions, B-orthonormal and B-orthogonal to V: (Q, BQ)."""
-    Q, BQ, _, _ = _orth(_rand(rng, n, m, dtype), V, BV, B)
+    Q, BQ, _, _ = orth(_rand(rng, n, m, dtype), V, BV, B)
     return Q, BQ
 
 
-def _emerge_steps(gamma: float, n: int) -> int:
+def emerge_steps(gamma: float, n: int) -> int:
     """Smallest d with T_d(1 + 2γ) ≥ 100·√n (T_d the Chebyshev polynomial): after d Krylov
     steps a random vector's component along an eigenvector whose θ exceeds the rest of the
     spectrum by the relative gap γ dominates its other components (tan ∠ ≤ 1/100)."""
@@ -158,29 +158,29 @@ def fix_phase(X: np.ndarray) -> np.ndarray:
     return X * (np.abs(piv) / piv)[None, :]
 
 
-def _canonical_clusters(X: np.ndarray, lam: np.ndarray, rtol: float, scale: float,
+def canonical_clusters(X: np.ndarray, lam: np.ndarray, rtol: float, scale: float,
                         seed: int) -> np.ndarray:
     """In each group of equal values (``rtol``) rotate the B-orthonormal columns to the
     eigenbasis of X_cᴴ diag(d) X_c, d a fixed seeded vector: a basis of the eigenspace that does
     not depend on round-off. (Mixing vectors whose values differ by δ adds ~δ/(|λ| + |σ|) to
     their residuals, so the caller passes rtol ≤ tol/10.)"""
-    groups = [(i, j) for i, j in _groups(lam, rtol, scale) if j - i > 1]
+    groups = [(i, j) for i, j in cluster_ranges(lam, rtol, scale) if j - i > 1]
     if not groups:
         return X
     d = np.random.default_rng(seed + 1).random(X.shape[0])
     X = X.copy()
     for i, j in groups:
         Xc = X[:, i:j]
-        _, U = np.linalg.eigh(_herm(_ct(Xc) @ (d[:, None] * Xc)))
+        _, U = np.linalg.eigh(herm(_ct(Xc) @ (d[:, None] * Xc)))
         X[:, i:j] = Xc @ U
     return X
 
 
-def _rayleigh_ritz(A, B, X: np.ndarray, kk_of, sigma: float):
+def rayleigh_ritz(A, B, X: np.ndarray, kk_of, sigma: float):
     """Rayleigh–Ritz with A on span X: ascending λ, B-orthonormal vectors; the lowest kk
     (``kk_of(λ)``) pairs and their relative residuals ρ (one product with A and one with B)."""
     AX, BX = A @ X, B @ X
-    lam, Y = sla.eigh(_herm(_ct(X) @ AX), _herm(_ct(X) @ BX))
+    lam, Y = sla.eigh(herm(_ct(X) @ AX), herm(_ct(X) @ BX))
     kk = kk_of(lam)
     lam, Y = lam[:kk], Y[:, :kk]
     AX, BX = AX @ Y, BX @ Y

@@ -56,7 +56,7 @@ from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
 from .curvature import taubin_smooth
 from .elements import node_positions, p2_cells
 from .fem import tet_dofs
-from .zeroset import ZeroSurface, _real_psi, _real_values, crossed_cells, zero_surface
+from .zeroset import ZeroSurface, crossed_cells, real_psi, real_values, zero_surface
 
 __all__ = ["PRODUCT_CORR", "RHO", "Resolution", "near_singular_tets", "product_fit",
            "product_section", "resolve_crossings", "resolve_section", "smooth_resolved",
@@ -139,10 +139,10 @@ def product_section(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None,
     multiply, ψ_h Π_i ψ_i f_i, and ψ_h = Π ψ_i up to a gauge, which the scatter through any
     tet of a node undoes consistently (the same in every tet: the cocycle condition)."""
     nodes_all, ndof = tet_dofs(mesh, order)
-    f = _real_values(values, ndof, order)
+    f = real_values(values, ndof, order)
     loc = np.ones(nodes_all.shape)
     for fv, fp in factors:
-        fi = _real_values(fv, ndof, order)[nodes_all]
+        fi = real_values(fv, ndof, order)[nodes_all]
         loc *= fi if fp is None else np.sign(np.real(np.asarray(fp))) * fi
     if psi is not None:
         loc *= np.sign(np.real(np.asarray(psi)))
@@ -178,8 +178,8 @@ def near_singular_tets(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None
     """(m,) bool: the tets holding near-singular cells of the zero set of ``values`` (module
     doc, step 1): for a product, its factors' own near-crossings seed it."""
     nodes_all, ndof = tet_dofs(mesh, order)
-    f = _real_values(values, ndof, order)
-    ps = _real_psi(psi, mesh.n_tets, nodes_all.shape[1])
+    f = real_values(values, ndof, order)
+    ps = real_psi(psi, mesh.n_tets, nodes_all.shape[1])
     nodes, v, _, X, parent = crossed_cells(mesh, nodes_all, f, ps, order)
     low, _ = _low_gradient(nodes, v, X, ndof, rho)
     out = np.zeros(mesh.n_tets, bool)
@@ -219,8 +219,8 @@ def resolve_crossings(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None 
     if not rho > 0:
         raise ValueError(f"rho must be positive, not {rho}")
     nodes_all, ndof = tet_dofs(mesh, order)
-    f = _real_values(values, ndof, order)
-    ps = _real_psi(psi, mesh.n_tets, nodes_all.shape[1])
+    f = real_values(values, ndof, order)
+    ps = real_psi(psi, mesh.n_tets, nodes_all.shape[1])
     f_sign = np.where(f == 0.0, np.finfo(np.float64).tiny, f)
     parts = []  # (cell nodes (K,4), their ψ (K,4), volumes (K,))
     if seeds is None:
@@ -392,8 +392,8 @@ def zero_set_euler(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = N
     (F − E_inside = 1 either way), so χ = #edges − #faces + #cells crossed. ``values`` and
     ``psi`` as for ``zeroset.zero_surface``."""
     nodes_all, ndof = tet_dofs(mesh, order)
-    return _euler(mesh, nodes_all, _real_values(values, ndof, order),
-                  _real_psi(psi, mesh.n_tets, nodes_all.shape[1]), order)
+    return _euler(mesh, nodes_all, real_values(values, ndof, order),
+                  real_psi(psi, mesh.n_tets, nodes_all.shape[1]), order)
 
 
 def _euler(mesh: TetMesh, nodes_all: np.ndarray, f: np.ndarray, ps: np.ndarray | None,

@@ -118,7 +118,7 @@ def tet_dofs(mesh: TetMesh, order: int = 1) -> tuple[np.ndarray, int]:
     raise ValueError(f"order must be 1 or 2, not {order!r}")
 
 
-def _psi_array(psi, order: int, m: int) -> np.ndarray | None:
+def psi_array(psi, order: int, m: int) -> np.ndarray | None:
     """The (m,p) transition values from an array or a Bundle-like object; None if trivial."""
     if psi is None:
         return None
@@ -157,7 +157,7 @@ def assemble(mesh: TetMesh, psi=None, order: int = 1) -> Assembly:
     before_large_arrays()
     dofs, n = tet_dofs(mesh, order)
     K, M = element_matrices(mesh, order)
-    ps = _psi_array(psi, order, mesh.n_tets)
+    ps = psi_array(psi, order, mesh.n_tets)
     if ps is not None:
         w = np.conj(ps)[:, :, None] * ps[:, None, :]
         if np.iscomplexobj(w):

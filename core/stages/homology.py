@@ -35,13 +35,13 @@ from ..mesh.tetmesh import LOCAL_EDGES, LOCAL_FACES, TetMesh
 from .loops import loop_holonomy, tree_loops
 from .reduction import (
     TopologyError,
-    _canonical,
-    _contract,
-    _diagonalize,
-    _peel,
-    _two_colour,
+    canonical_matrix,
+    contract_relations,
+    diagonalize,
     invariant_factors,
+    peel,
     rref_gf2,
+    two_colour,
 )
 
 #: for local edge j (LOCAL_EDGES order), the two other local vertices (c, d), c < d
@@ -146,7 +146,7 @@ def _orientation(mesh: TetMesh, pred: np.ndarray) -> tuple[np.ndarray, np.ndarra
     loc = np.argmax(mesh.tet_neighbors[kids] == par[:, None], axis=1)
     loc_p = mesh.tet_face_local[kids, loc]
     same = sig[kids, loc] == sig[par, loc_p]  # same induced order -> opposite ε needed
-    bits = _two_colour(m, kids, par, same)
+    bits = two_colour(m, kids, par, same)
     eps = 1 - 2 * bits
     lab = mesh.tet_component_labels
     _, first = np.unique(lab, return_index=True)
@@ -206,7 +206,7 @@ def edge_relations(mesh: TetMesh, eps: np.ndarray | None = None,
         sel = np.flatnonzero(np.isin(e, np.unique(e[mism])))
         nodes, inv = np.unique(np.concatenate([a[sel], b[sel]]), return_inverse=True)
         ia, ib = inv[: sel.size], inv[sel.size:]
-        flipn = _two_colour(nodes.size, ia, ib, mism[sel]).astype(bool)
+        flipn = two_colour(nodes.size, ia, ib, mism[sel]).astype(bool)
         out_a[sel] ^= flipn[ia]
         out_b[sel] ^= flipn[ib]
         if np.any(out_a == out_b):
@@ -264,16 +264,16 @@ def compute_topology(mesh: TetMesh) -> Topology:
     gen_of[gen_tri] = np.arange(G)
     ne = len(mesh.edges)
     sel = gen_of[tri] >= 0
-    rows, cols, vals = _canonical(e[sel], gen_of[tri[sel]], coef[sel], (ne, G))
+    rows, cols, vals = canonical_matrix(e[sel], gen_of[tri[sel]], coef[sel], (ne, G))
     alive = np.ones(G, dtype=bool)
     peeled = np.zeros(G, dtype=bool)
     rep = np.arange(G, dtype=np.int64)
     sgn = np.ones(G, dtype=np.int64)
     peel_rounds, contractions = 0, 0
     while True:
-        rows, cols, vals, r = _peel(rows, cols, vals, ne, alive, peeled)
+        rows, cols, vals, r = peel(rows, cols, vals, ne, alive, peeled)
         peel_rounds += r
-        out = _contract(rows, cols, vals, ne, alive, rep, sgn)
+        out = contract_relations(rows, cols, vals, ne, alive, rep, sgn)
         if out is None:
             break
         contractions += 1
@@ -287,7 +287,7 @@ def compute_topology(mesh: TetMesh) -> Topology:
     tm["reduce"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    diag, V = _diagonalize(R) if R.size else ([], np.identity(final.size, dtype=object))
+    diag, V = diagonalize(R) if R.size else ([], np.identity(final.size, dtype=object))
     rank_R = len(diag)
     h1_rank = final.size - rank_R
     torsion = tuple(d for d in invariant_factors(diag) if d > 1)

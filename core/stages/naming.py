@@ -26,7 +26,7 @@ def as_loop(loop) -> tuple[np.ndarray, bool]:
     """``(polyline (k,3), closed)`` of a named loop. A loop is a closed polyline (an array), or
     a pair ``(polyline, closed)``: ``closed=False`` for a polyline across a fundamental domain
     whose two ends are glued (an axis loop of the 3-torus), closed up through the gluing by
-    :func:`.topology.holonomy_along_polyline`."""
+    :func:`.loops.holonomy_along_polyline`."""
     if isinstance(loop, tuple) and len(loop) == 2 and isinstance(loop[1], bool | np.bool_):
         return np.asarray(loop[0], dtype=np.float64), bool(loop[1])
     return np.asarray(loop, dtype=np.float64), True

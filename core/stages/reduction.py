@@ -29,7 +29,7 @@ def _ranges(starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     return offs + np.arange(total, dtype=np.int64)
 
 
-def _two_colour(n: int, a: np.ndarray, b: np.ndarray, flip: np.ndarray) -> np.ndarray:
+def two_colour(n: int, a: np.ndarray, b: np.ndarray, flip: np.ndarray) -> np.ndarray:
     """Solve s(a) = (-1)^flip s(b) on a graph by the doubled-graph trick.
 
     Nodes (v, bit) -> 2v + bit; an edge joins (a, β) and (b, β ^ flip). Returns bits (n,) with
@@ -45,14 +45,14 @@ def _two_colour(n: int, a: np.ndarray, b: np.ndarray, flip: np.ndarray) -> np.nd
     return (l0 > l1).astype(np.int64)
 
 
-def _canonical(rows, cols, vals, shape):
+def canonical_matrix(rows, cols, vals, shape):
     a = coo_matrix((vals, (rows, cols)), shape=shape).tocsr()
     a.eliminate_zeros()
     r = np.repeat(np.arange(shape[0], dtype=np.int64), np.diff(a.indptr))
     return r, a.indices.astype(np.int64), a.data.astype(np.int64)
 
 
-def _peel(rows, cols, vals, n_rows, alive, peeled):
+def peel(rows, cols, vals, n_rows, alive, peeled):
     """Repeatedly kill generators that are the single remaining entry (±1) of a relation.
 
     Incremental: per relation we keep the count, sum of column ids and sum of coefficients of
@@ -85,7 +85,7 @@ def _peel(rows, cols, vals, n_rows, alive, peeled):
     return rows[keep], cols[keep], vals[keep], rounds
 
 
-def _contract(rows, cols, vals, n_rows, alive, rep, sgn):
+def contract_relations(rows, cols, vals, n_rows, alive, rep, sgn):
     """Identify generators along relations x_a = p·x_b (p = ±1) using a spanning forest of
     their graph; returns the substituted canonical matrix, or None if there is nothing to do."""
     n_gen = alive.size
@@ -110,7 +110,7 @@ def _contract(rows, cols, vals, n_rows, alive, rep, sgn):
     fi, fj = forest.row.astype(np.int64), forest.col.astype(np.int64)
     fkey = np.minimum(fi, fj) * k + np.maximum(fi, fj)
     fp = p[first][np.searchsorted(ukey, fkey)]
-    bits = _two_colour(k, fi, fj, fp < 0)
+    bits = two_colour(k, fi, fj, fp < 0)
     _, comp = connected_components(forest, directed=False)
     _, root_of_comp = np.unique(comp, return_index=True)  # lowest node index per component
     root = root_of_comp[comp]
@@ -122,11 +122,11 @@ def _contract(rows, cols, vals, n_rows, alive, rep, sgn):
     sgn *= news[rep]
     rep[:] = newrep[rep]
     alive[nodes[root != np.arange(k)]] = False
-    return _canonical(rows, newrep[cols], vals * news[cols], (n_rows, n_gen))
+    return canonical_matrix(rows, newrep[cols], vals * news[cols], (n_rows, n_gen))
 
 
 # ---------------------------------------------------------------------- Smith normal form
-def _diagonalize(a: np.ndarray) -> tuple[list[int], np.ndarray]:
+def diagonalize(a: np.ndarray) -> tuple[list[int], np.ndarray]:
     """Exact integer diagonalization U·A·V = diag(d_0..d_{r-1}, 0, ..) (d_i ≠ 0, not yet a
     divisibility chain) by unimodular row and column operations; returns (d, V) with V an
     (n,n) object array of Python ints."""
@@ -186,7 +186,7 @@ def smith_normal_form(a: np.ndarray) -> tuple[int, ...]:
     a = np.asarray(a)
     if a.size == 0:
         return ()
-    return invariant_factors(_diagonalize(a)[0])
+    return invariant_factors(diagonalize(a)[0])
 
 
 def rref_gf2(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, dijkstra
 
-from .surftopo import TriangleEdges, _double_cover_labels, triangle_edges
+from .surftopo import TriangleEdges, double_cover_labels, triangle_edges
 
 __all__ = ["orient_with_seam"]
 
@@ -185,7 +185,7 @@ def orient_with_seam(F: np.ndarray, P: np.ndarray, edges: TriangleEdges | None =
         cut[sel[s]] = True
         shortest &= ok
     keep = ~cut
-    lab = _double_cover_labels(f, h1[keep], h2[keep], start)
+    lab = double_cover_labels(f, h1[keep], h2[keep], start)
     _, first = np.unique(lab, return_index=True)
     flip = first[lab[:f]] > first[lab[f:]]
     return flip, h1[cut], shortest

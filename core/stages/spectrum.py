@@ -38,7 +38,7 @@ from .factorizations import (
     resolve_solver,
     single_blas_thread,
 )
-from .fem import _psi_array, assemble
+from .fem import assemble, psi_array
 from .twolevel import TwoLevelPreconditioner, lobpcg_two_level, p1_prolongation, start_block
 
 __all__ = ["SpectralProblem", "Spectrum", "compute_spectrum", "default_shift",
@@ -74,7 +74,7 @@ CLUSTER_RTOL = 1e-8
 
 
 @dataclass
-class _Timer:
+class Timer:
     factor: float = 0.0
     solve: float = 0.0
     n_solves: int = 0
@@ -156,7 +156,7 @@ def cluster_end(vals: np.ndarray, k: int, sigma: float) -> int:
     return j
 
 
-def _pairs(A, B, k: int, sigma: float, solver: str, fact, timer: _Timer, progress=None
+def _pairs(A, B, k: int, sigma: float, solver: str, fact, timer: Timer, progress=None
            ) -> tuple[np.ndarray, np.ndarray]:
     """k eigenpairs of a checked pencil, ascending, B-normalized with a fixed phase;
     ``progress(share)``: the block solver's converged share (the dense and LOBPCG paths
@@ -198,7 +198,7 @@ def _setup(S: sp.spmatrix, solver: str, prolongation: sp.spmatrix | None):
 
 
 def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float | None = None,
-                      solver: str = "auto", _timer: _Timer | None = None,
+                      solver: str = "auto", _timer: Timer | None = None,
                       prolongation: sp.spmatrix | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """The k smallest eigenvalues λ of A f = λ B f (A Hermitian ≥ 0, B Hermitian > 0) and
@@ -217,7 +217,7 @@ def lowest_eigenpairs(A: sp.spmatrix, B: sp.spmatrix, k: int = 10, shift: float 
     if not 1 <= k <= max_eigenpairs(n):
         raise ValueError(f"k must be in [1, {max_eigenpairs(n)}] for {n} DOFs, got {k}")
     sigma = default_shift(A, B) if shift is None else float(shift)
-    timer = _timer if _timer is not None else _Timer()
+    timer = _timer if _timer is not None else Timer()
     fact = None
     if n > DENSE_MAX and solver != "lobpcg-amg":
         t = time.perf_counter()
@@ -269,7 +269,7 @@ class SpectralProblem:
         self._psi = psi
         self._n_vertices = mesh.n_vertices
         self.sigma = default_shift(self.A, self.B) if shift is None else float(shift)
-        self.timer = _Timer()
+        self.timer = Timer()
         self.assembly_seconds = time.perf_counter() - t0
         #: the setup of each solver used (a factorization or the two-level preconditioner)
         self._setups: dict = {}
@@ -292,7 +292,7 @@ class SpectralProblem:
             P = None
             if self.solver == "lobpcg-p1":
                 dofs = self.asm.tet_dofs
-                P = p1_prolongation(dofs, _psi_array(self._psi, 2, dofs.shape[0]),
+                P = p1_prolongation(dofs, psi_array(self._psi, 2, dofs.shape[0]),
                                     self._n_vertices)
             self._setups[self.solver] = _setup(self.A - self.sigma * self.B, self.solver, P)
             self.timer.factor = time.perf_counter() - t

@@ -40,7 +40,7 @@ def _edge_pairs(eid: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return order[first], order[first + 1]
 
 
-def _double_cover_labels(f: int, h1: np.ndarray, h2: np.ndarray,
+def double_cover_labels(f: int, h1: np.ndarray, h2: np.ndarray,
                          start: np.ndarray) -> np.ndarray:
     """Component labels of the orientation double cover, nodes t (+) and t + f (-): across an
     edge traversed in opposite directions the sheets continue, in the same direction they swap."""
@@ -75,7 +75,7 @@ def triangle_edges(triangles: np.ndarray) -> TriangleEdges:
     f = len(F)
     start, end, eid, cnt = _half_edges(F)
     h1, h2 = _edge_pairs(eid, cnt)
-    cover = _double_cover_labels(f, h1, h2, start)
+    cover = double_cover_labels(f, h1, h2, start)
     _, comp = connected_components(coo_matrix((np.ones(h1.size), (h1 // 3, h2 // 3)),
                                               shape=(f, f)), directed=False)
     return TriangleEdges(F, start, end, eid, cnt, h1, h2, cover, comp)

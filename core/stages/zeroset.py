@@ -223,8 +223,8 @@ def zero_surface(mesh: TetMesh, values: np.ndarray, psi: np.ndarray | None = Non
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, not {order}")
     nodes, ndof = tet_dofs(mesh, order)
-    f = _real_values(values, ndof, order)
-    ps = _real_psi(psi, mesh.n_tets, nodes.shape[1])
+    f = real_values(values, ndof, order)
+    ps = real_psi(psi, mesh.n_tets, nodes.shape[1])
     nodes, v, s, X, cut = crossed_cells(mesh, nodes, f, ps, order)
     surf = march_tets(mesh, nodes, v, s, X, cut, ndof, order)
     surf.section = (f, ps)
@@ -258,7 +258,7 @@ def crossed_cells(mesh: TetMesh, nodes: np.ndarray, f: np.ndarray, ps: np.ndarra
     return nodes, v, s, X, cut
 
 
-def _real_values(values: np.ndarray, ndof: int, order: int) -> np.ndarray:
+def real_values(values: np.ndarray, ndof: int, order: int) -> np.ndarray:
     f = np.asarray(values)
     if f.ndim != 1 or f.shape[0] != ndof:
         raise ValueError(f"values must have shape ({ndof},) for P{order} on this mesh, "
@@ -276,7 +276,7 @@ def _real_values(values: np.ndarray, ndof: int, order: int) -> np.ndarray:
     return f
 
 
-def _real_psi(psi: np.ndarray | None, m: int, nloc: int) -> np.ndarray | None:
+def real_psi(psi: np.ndarray | None, m: int, nloc: int) -> np.ndarray | None:
     if psi is None:
         return None
     p = np.asarray(psi)
