@@ -199,3 +199,24 @@ def test_one_gf2_elimination_serves_the_topology_and_the_names():
         for x in itertools.product([0, 1], repeat=4):  # every combination of a's rows ...
             v = (np.array(x) @ a) % 2
             assert reduction.solve_gf2(rows[:rank].T, v) is not None  # ... is one of rows'
+
+
+def test_flip_names_on_a_domain_whose_basis_is_not_dual():
+    """The 3-torus with a fourth named loop d (the diagonal x + y): four loops around three
+    generators, so the basis is the topology's, named by the loops each flips around, and
+    ``--flip "flip around z","flip around x, d"`` is the sum of both generators."""
+    import dataclasses
+
+    from flatbundle.core.manifolds.catalog import glued_domain
+
+    dom = glued_domain("torus3", "coarse")
+    diagonal = (np.array([[0.001, 0.001, 0.37], [0.999, 0.999, 0.37]]), False)
+    dom = dataclasses.replace(dom, loops=[*dom.loops, diagonal],
+                              component_names=[*dom.component_names, "d"])
+    pipe = Pipeline(dom)
+    names = pipe.generator_names
+    assert not pipe.basis.dual and names == ["flip around z", "flip around x, d",
+                                             "flip around y, d"]
+    h = pipe.resolve(flip=names[:2])
+    assert h == (1, 1, 0) and pipe.class_name(h) == "flip around x, z, d"
+    assert pipe.resolve(flip=names) == (1, 1, 1) == pipe.resolve(flip=["x", "y", "z"])
