@@ -94,3 +94,16 @@ def test_a_wrapped_naming_error_keeps_its_data(torus, capsys):
     assert main(["spectrum", str(torus), "--flip", "w", "--k", "4"]) == 2
     err = capsys.readouterr().err
     assert "in --flip; the loops are" in err, err
+
+
+@pytest.mark.parametrize(("spec", "field"), [
+    ({"source": {"kind": "preset", "name": "torus3"}, "k": 0}, "k"),
+    ({"source": {"kind": "preset", "name": "torus3"}, "holonomy": [2]}, "holonomy"),
+    ({"source": {"kind": "curves", "path": "c.npz", "tube_radius": "0.1"}},
+     "source.tube_radius"),
+])
+def test_a_bad_spec_field_is_named_as_data(capsys, tmp_path, spec, field):
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    assert job.main([str(tmp_path / "spec.json"), str(tmp_path / "out")]) == 2
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["field"] == field and "value" in line

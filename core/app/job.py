@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import Phrased
+from ..errors import InputError, Phrased
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.curvature import surface_curvature
@@ -63,8 +63,10 @@ from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summ
 from .sources import Source, UsageError, source_from_spec
 
 
-class JobError(ValueError):
-    """The job cannot run on this input; the message is one sentence for the user."""
+class JobError(InputError):
+    """The job cannot run on this input; the message is one sentence for the user, and a bad
+    spec field is its ``field`` (the spec's key, ``source.<key>`` for the source's) and
+    ``value``."""
 
 
 def _surface_arrays(obj) -> tuple[np.ndarray, np.ndarray] | None:
@@ -190,18 +192,20 @@ def check_spec(spec) -> dict:
                        f"{_short(spec)}.")
     for key, (test, what) in SPEC_FIELDS.items():
         if key in spec and not test(spec[key]):
-            raise JobError(f"The job spec's {key!r} must be {what}, not {_short(spec[key])}.")
+            raise JobError(f"The job spec's {key!r} must be {what}, not {_short(spec[key])}.",
+                           field=key, value=_short(spec[key]))
     source = spec.get("source")
     kinds = ", ".join(SOURCE_FIELDS)
     if not isinstance(source, dict) or source.get("kind") not in SOURCE_FIELDS:
         got = _short(source.get("kind") if isinstance(source, dict) else source)
         raise JobError(f"The job spec's 'source' must be an object with a 'kind' ({kinds}), "
-                       f"not {got}.")
+                       f"not {got}.", field="source", value=got, allowed=list(SOURCE_FIELDS))
     required, optional = SOURCE_FIELDS[source["kind"]]
     for key, (test, what) in {**required, **optional}.items():
         if (key in required or key in source) and not test(source.get(key)):
             raise JobError(f"The job spec's 'source.{key}' must be {what}, not "
-                           f"{_short(source.get(key))}.")
+                           f"{_short(source.get(key))}.", field=f"source.{key}",
+                           value=_short(source.get(key)))
     return spec
 
 
@@ -359,7 +363,8 @@ def error_message(exc: BaseException) -> dict:
     """``{"error": one sentence, "field", "value", "limit", "allowed", "template"}``: the
     neutral sentence and, where the error (or the one it wraps) carries them, what is wrong as
     data (:mod:`..errors`): a front end words ``template``'s ``$field`` with its own names."""
-    data = next((e.data() for e in (exc, exc.__cause__) if isinstance(e, Phrased)), {})
+    data = next((d for e in (exc, exc.__cause__) if isinstance(e, Phrased) and (d := e.data())),
+                {})
     return {"error": _sentence(str(exc) or type(exc).__name__), **jsonable(data)}
 
 
