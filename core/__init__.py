@@ -6,7 +6,9 @@ kernel would compact memory at every fault of a fresh large array) only at the f
 arrays (:func:`.hugepages.before_large_arrays`; same numbers, fewer stalls).
 """
 
+from .errors import InputError
 from .mesh import MeshError, TetMesh, load_mesh, save_mesh
 from .mesh.metric import EUCLIDEAN, Metric
 
-__all__ = ["EUCLIDEAN", "MeshError", "Metric", "TetMesh", "load_mesh", "save_mesh"]
+__all__ = ["EUCLIDEAN", "InputError", "MeshError", "Metric", "TetMesh", "load_mesh",
+           "save_mesh"]
