@@ -165,3 +165,58 @@ def test_noise_does_not_move_the_cut_topology():
         res[name] = (out.eigenvalues[0], topo["area"])
     (l0, a0), (l1, a1) = res["solid-torus"], res["solid-torus-noisy"]
     assert abs(l1 - l0) / l0 < 0.15 and abs(a1 - a0) / a0 < 0.2
+
+
+def test_every_generator_name_in_flip_counts_when_the_basis_is_not_dual():
+    """Three loops A, B, C around two generators (γ1 flips A, C; γ2 flips B, C): the basis is
+    not dual, and ``flip=[both generator names]`` is γ1 + γ2, not γ1 alone."""
+    from flatbundle.core.stages.naming import ClassBasis
+
+    H = np.array([[1, 0, 1], [0, 1, 1]], dtype=np.uint8)
+    names = tuple(class_name(H, list(r), ["A", "B", "C"]) for r in np.eye(2, dtype=int))
+    basis = ClassBasis(np.zeros((2, 5), np.uint8), names, ("A", "B", "C"), ((), (), ()), H,
+                       False)
+    assert names == ("flip around A, C", "flip around B, C")
+    assert basis.vector(flip=list(names)) == (1, 1)
+    assert basis.vector(flip=[names[1]]) == (0, 1)
+    assert basis.vector(flip=[names[0], "A", "B"]) == (0, 1)  # γ1 + (flip A, B) = γ1 + γ1 + γ2
+    assert basis.name_of(basis.vector(flip=list(names))) == "flip around A, B"
+
+
+def test_one_gf2_elimination_serves_the_topology_and_the_names():
+    """naming's solve_gf2 is the topology stage's (one elimination, reduction.rref_gf2); the
+    echelon form of a rank-deficient matrix has rank-many pivots and the same row space."""
+    from flatbundle.core.stages import naming, reduction
+
+    assert naming.solve_gf2 is reduction.solve_gf2
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a = (rng.integers(0, 2, (4, 3)) @ rng.integers(0, 2, (3, 6))) % 2  # rank ≤ 3
+        rows, piv = reduction.rref_gf2(a)
+        rank = piv.size
+        assert not rows[rank:].any()
+        assert np.array_equal(rows[:rank, piv], np.eye(rank, dtype=np.uint8))
+        for x in itertools.product([0, 1], repeat=4):  # every combination of a's rows ...
+            v = (np.array(x) @ a) % 2
+            assert reduction.solve_gf2(rows[:rank].T, v) is not None  # ... is one of rows'
+
+
+def test_flip_names_on_a_domain_whose_basis_is_not_dual():
+    """The 3-torus with a fourth named loop d (the diagonal x + y): four loops around three
+    generators, so the basis is the topology's, named by the loops each flips around, and
+    ``--flip "flip around z","flip around x, d"`` is the sum of both generators."""
+    import dataclasses
+
+    from flatbundle.core.manifolds.catalog import glued_domain
+
+    dom = glued_domain("torus3", "coarse")
+    diagonal = (np.array([[0.001, 0.001, 0.37], [0.999, 0.999, 0.37]]), False)
+    dom = dataclasses.replace(dom, loops=[*dom.loops, diagonal],
+                              component_names=[*dom.component_names, "d"])
+    pipe = Pipeline(dom)
+    names = pipe.generator_names
+    assert not pipe.basis.dual and names == ["flip around z", "flip around x, d",
+                                             "flip around y, d"]
+    h = pipe.resolve(flip=names[:2])
+    assert h == (1, 1, 0) and pipe.class_name(h) == "flip around x, z, d"
+    assert pipe.resolve(flip=names) == (1, 1, 1) == pipe.resolve(flip=["x", "y", "z"])

@@ -16,9 +16,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..errors import FIELDS
 from ..mesh.tetmesh import MeshError
 from ..progress import Cancelled
 from .mpi_ranks import error_line, on_ranks
+from .pipeline import Pipeline
 from .query import Query
 from .report import emit, spectrum_report, surface_report, topology_summary
 from .source_spec import SourceSpec
@@ -63,11 +65,11 @@ def _numbers(text: str | None, kind: type, flag: str, empty: bool = False) -> li
     return vals
 
 
-def _class(args: argparse.Namespace, pipe: Any) -> tuple[int, ...]:
+def _class(args: argparse.Namespace, pipe: Pipeline) -> tuple[int, ...]:
     return pipe.resolve(_ints(args.holonomy, "--holonomy"), _names(args.flip))
 
 
-def _class_keys(pipe: Any, h: tuple[int, ...]) -> dict:
+def _class_keys(pipe: Pipeline, h: tuple[int, ...]) -> dict:
     from .pipeline import flipped_loops
 
     return {"holonomy": list(h), "class": pipe.class_name(h),
@@ -135,7 +137,7 @@ def cmd_info(args: argparse.Namespace) -> dict:
     return out
 
 
-def _character_keys(pipe: Any, free: list, roots: list) -> dict:
+def _character_keys(pipe: Pipeline, free: list, roots: list) -> dict:
     return {"holonomy": [],
             "character": {"phases": free, "roots": roots, "phase_loops": pipe.phase_loops,
                           "torsion_orders": [int(d) for d in pipe.topology.torsion_orders]}}
@@ -154,9 +156,11 @@ STAGE_KEYS = ("load", "topology", "bundle", "assembly", "factorization", "eigens
               "crossings")
 #: the errors a command reports as one line (RuntimeError: a solver that did not converge)
 REPORTED = (MeshError, UsageError, ValueError, OSError, RuntimeError)
+#: how this front end names the core's settings (:data:`..errors.FIELDS`) in its error lines
+FLAGS = {name: f"--{name}" for name in FIELDS}
 
 
-def stage_timings(pipe: Any, load_seconds: float) -> dict:
+def stage_timings(pipe: Pipeline, load_seconds: float) -> dict:
     """``{"load": …, <stage>: …}`` for the stages of :data:`STAGE_KEYS` that ran."""
     t = {"load": load_seconds, **pipe.timings}
     return {key: round(float(t[key]), 4) for key in STAGE_KEYS if t.get(key, 0.0) > 0.0}
@@ -229,7 +233,7 @@ def cmd_surface(args: argparse.Namespace) -> dict:
     return out
 
 
-def _character_surface(args: argparse.Namespace, pipe: Any) -> dict:
+def _character_surface(args: argparse.Namespace, pipe: Pipeline) -> dict:
     """``surface --phases/--roots``: nodal curves of a complex section (the zero surface where
     the character is real, e.g. phase ½)."""
     from ..mesh.surface_io import write_curves, write_surface
@@ -487,7 +491,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # usage errors (one line, code 2) and --help (code 0)
         return int(exc.code or 0)
     if str(getattr(args, "solver", "")).startswith("slepc"):  # maybe one of several MPI ranks
-        return on_ranks(args, lambda: _serve(args), (*REPORTED, MemoryError))
+        return on_ranks(args, lambda: _serve(args), (*REPORTED, MemoryError), FLAGS)
     return _serve(args)
 
 
@@ -507,7 +511,7 @@ def _serve(args: argparse.Namespace) -> int:
         if isinstance(exc, Cancelled):
             print("flatbundle: cancelled", file=sys.stderr)
             return 130
-        msg = error_line(exc)
+        msg = error_line(exc, FLAGS)
         detail = getattr(exc, "detail", "") or getattr(exc.__cause__, "detail", "")
         if detail and getattr(args, "verbose", False):
             msg += f" [{detail}]"

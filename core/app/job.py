@@ -2,8 +2,9 @@
 
 ``python -m flatbundle.core.app.job SPEC.json OUT_DIR`` reads the spec, writes one JSON object
 per line to stdout (``{"stage": str, "fraction": float}`` while running, then ``{"done": true}`` or
-``{"error": "one sentence"}``) and its results to ``OUT_DIR/result.json`` (summary) and
-``OUT_DIR/result.npz`` (arrays). Exit code 0 on success, 2 on bad input, 1 on a bug.
+``{"error": "one sentence", ...}``: :func:`error_message`, the setting at fault as data) and its
+results to ``OUT_DIR/result.json`` (summary) and ``OUT_DIR/result.npz`` (arrays). Exit code 0 on
+success, 2 on bad input, 1 on a bug.
 
 ``python -m flatbundle.core.app.child --serve WORKDIR`` is the persistent child (:mod:`.server`,
 started through :mod:`.child`): one request ``{"id": "r1", "spec": {...}}`` (or
@@ -19,7 +20,9 @@ The spec (all keys but ``source`` optional)::
      "source": {"kind": "preset", "name": "trefoil"}
              | {"kind": "surface", "path": "surface.npz", "name": "Torus"}  # vertices, triangles
              | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
-     "domain": "solid" | "box" | "ball", "resolution": float | null,
+     "domain": "solid" | "box" | "ball", "mesher": "auto" | "gmsh" | "tetwild" | null,
+     "resolution": "preview" | "default" | ... | "adaptive"  # a level of RESOLUTIONS,
+                 | {"edge_length_fac": 0.05, ...} | null,  # or fTetWild's mesh parameters
      "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null,
      "crossings": "resolve" | "raw",  # near-crossings of the zero set decided (default) or not
      "cut": false,  # compute: also the harmonic cut of the class (paper §10.3)
@@ -50,6 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError, Phrased
 from ..mesh.tetmesh import MeshError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.surftopo import mismatched_edges
@@ -67,8 +71,10 @@ from .source_spec import SourceSpec
 from .sources import Source, UsageError
 
 
-class JobError(ValueError):
-    """The job cannot run on this input; the message is one sentence for the user."""
+class JobError(InputError):
+    """The job cannot run on this input; the message is one sentence for the user, and a bad
+    spec field is its ``field`` (the spec's key, ``source.<key>`` for the source's) and
+    ``value``."""
 
 
 def _surface_arrays(obj) -> tuple[np.ndarray, np.ndarray] | None:
@@ -194,18 +200,20 @@ def check_spec(spec) -> dict:
                        f"{_short(spec)}.")
     for key, (test, what) in SPEC_FIELDS.items():
         if key in spec and not test(spec[key]):
-            raise JobError(f"The job spec's {key!r} must be {what}, not {_short(spec[key])}.")
+            raise JobError(f"The job spec's {key!r} must be {what}, not {_short(spec[key])}.",
+                           field=key, value=_short(spec[key]))
     source = spec.get("source")
     kinds = ", ".join(SOURCE_FIELDS)
     if not isinstance(source, dict) or source.get("kind") not in SOURCE_FIELDS:
         got = _short(source.get("kind") if isinstance(source, dict) else source)
         raise JobError(f"The job spec's 'source' must be an object with a 'kind' ({kinds}), "
-                       f"not {got}.")
+                       f"not {got}.", field="source", value=got, allowed=list(SOURCE_FIELDS))
     required, optional = SOURCE_FIELDS[source["kind"]]
     for key, (test, what) in {**required, **optional}.items():
         if (key in required or key in source) and not test(source.get(key)):
             raise JobError(f"The job spec's 'source.{key}' must be {what}, not "
-                           f"{_short(source.get(key))}.")
+                           f"{_short(source.get(key))}.", field=f"source.{key}",
+                           value=_short(source.get(key)))
     return spec
 
 
@@ -359,7 +367,16 @@ def _sentence(msg: str) -> str:
     return msg[:1].upper() + msg[1:] + "."
 
 
-def _emit(obj: dict, stream=None) -> None:
+def error_message(exc: BaseException) -> dict:
+    """``{"error": one sentence, "field", "value", "limit", "allowed", "template"}``: the
+    neutral sentence and, where the error (or the one it wraps) carries them, what is wrong as
+    data (:mod:`..errors`): a front end words ``template``'s ``$field`` with its own names."""
+    data = next((d for e in (exc, exc.__cause__) if isinstance(e, Phrased) and (d := e.data())),
+                {})
+    return {"error": _sentence(str(exc) or type(exc).__name__), **jsonable(data)}
+
+
+def emit_line(obj: dict, stream=None) -> None:
     stream = sys.stdout if stream is None else stream
     stream.write(dumps(obj) + "\n")
     stream.flush()
@@ -397,7 +414,7 @@ def run_and_write(load_spec: Callable[[], dict], out: Path, emit: Callable[[dict
         emit({"error": f"The job spec lacks the entry {exc}."})
         return 2
     except (JobError, MeshError, ValueError) as exc:
-        emit({"error": _sentence(str(exc) or type(exc).__name__)})
+        emit(error_message(exc))
         return 2
     except (Exception, SystemExit) as exc:  # a bug (or a library's exit): traceback on
         # stderr, one line on stdout; the persistent child keeps serving
@@ -413,16 +430,16 @@ def main(argv: list[str] | None = None) -> int:
     docstring (the persistent mode is :mod:`.child`)."""
     argv = sys.argv[1:] if argv is None else argv
     if len(argv) != 2 or argv[0] == "--serve":
-        _emit({"error": USAGE})
+        emit_line({"error": USAGE})
         return 2
     from ..atomic import output_problem
 
     out = Path(argv[1])
     problem = output_problem(out, folder=True)
     if problem:
-        _emit({"error": _sentence(f"The job's output folder cannot be written: {problem}")})
+        emit_line({"error": _sentence(f"The job's output folder cannot be written: {problem}")})
         return 2
-    return run_and_write(lambda: json.loads(Path(argv[0]).read_text()), out, _emit)
+    return run_and_write(lambda: json.loads(Path(argv[0]).read_text()), out, emit_line)
 
 
 if __name__ == "__main__":

@@ -18,10 +18,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError, TetMesh
 from ..progress import CancelCheck, Cancelled, Progress, never_cancel, no_progress
@@ -29,6 +30,12 @@ from ..stages.bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2
 from ..stages.naming import ClassBasis, NamingError
 from .query import settled_k
 from .results import CharacterSection, PipelineResult, flipped_loops
+
+if TYPE_CHECKING:  # the stages are imported where they run (a light import of the Pipeline)
+    from ..stages.cuts import HarmonicCut
+    from ..stages.homology import Topology
+    from ..stages.spectrum import SpectralProblem, Spectrum
+    from ..stages.zeroset import ZeroSurface
 
 __all__ = ["CROSSINGS", "CharacterSection", "Pipeline", "PipelineResult", "check_crossings",
            "flipped_loops", "run_pipeline"]
@@ -47,9 +54,10 @@ CROSSINGS = ("resolve", "raw")
 
 
 def check_crossings(mode: str) -> str:
-    """``mode`` if it is one of :data:`CROSSINGS`, else a ValueError that names them."""
+    """``mode`` if it is one of :data:`CROSSINGS`, else an :class:`InputError` naming them."""
     if mode not in CROSSINGS:
-        raise ValueError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}")
+        raise InputError(f"crossings must be one of {', '.join(CROSSINGS)}, not {mode!r}",
+                         field="crossings", value=mode, allowed=list(CROSSINGS))
     return mode
 
 
@@ -75,7 +83,7 @@ class Pipeline:
         self.default_flip = default_flip
         self.crossings = check_crossings(crossings)
         self._bundles: dict[Class, Bundle] = {}
-        self._problems: dict[tuple, Any] = {}
+        self._problems: dict[tuple, SpectralProblem] = {}
         self._zero_sets: dict[tuple, tuple[np.ndarray, Any]] = {}
         self.timings: dict[str, float] = {}
 
@@ -93,16 +101,17 @@ class Pipeline:
         return out
 
     @staticmethod
-    def _check_eigen(prob: Any, eigen: int, order: int) -> int:
+    def _check_eigen(prob: SpectralProblem, eigen: int, order: int) -> int:
         """The number of eigenpairs ``prob`` gives (:func:`..stages.spectrum.max_eigenpairs`),
         after checking that eigenfunction index ``eigen`` is below it (one-line error)."""
         from ..stages.spectrum import max_eigenpairs
 
         kmax = max_eigenpairs(int(prob.dofs))
         if not 0 <= int(eigen) < kmax:
-            raise ValueError(f"eigen index {eigen} is out of range: this mesh gives {kmax} "
+            raise InputError(f"eigen index {eigen} is out of range: this mesh gives {kmax} "
                              f"eigenpairs at order {order} ({prob.dofs} degrees of freedom), "
-                             f"so the index is 0 to {kmax - 1}")
+                             f"so the index is 0 to {kmax - 1}",
+                             field="eigen", value=int(eigen), limit=kmax - 1)
         return kmax
 
     def _zero_set(self, key: tuple, vec: np.ndarray, make: Callable[[], Any]) -> Any:
@@ -122,7 +131,7 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stage 1
     @cached_property
-    def topology(self) -> Any:
+    def topology(self) -> Topology:
         """Stage 1: H_1(M;Z), Betti numbers, Z2 and integer cocycles (computed once), checked
         against the H_1 the domain declares it must have (``info["expected_h1"]``), if any."""
         from ..stages.homology import compute_topology
@@ -160,7 +169,8 @@ class Pipeline:
                 return self.default_class
             return basis.vector(holonomy, flip)
         except NamingError as exc:
-            raise BundleError(str(exc)) from exc
+            raise BundleError(exc.template, field=exc.field, value=exc.value, limit=exc.limit,
+                              allowed=exc.allowed) from exc
 
     @cached_property
     def default_class(self) -> Class:
@@ -191,7 +201,7 @@ class Pipeline:
         return self._bundles[h]
 
     # ------------------------------------------------------------------ stage 4
-    def _problem(self, key: tuple, bundle: Bundle, order: int) -> Any:
+    def _problem(self, key: tuple, bundle: Bundle, order: int) -> SpectralProblem:
         from ..stages.spectrum import SpectralProblem
 
         if key not in self._problems:
@@ -202,7 +212,7 @@ class Pipeline:
                 self.mesh, bundle.psi(order), order=order, solver=self.solver))
         return self._problems[key]
 
-    def _lowest(self, prob: Any, k: int) -> Any:
+    def _lowest(self, prob: SpectralProblem, k: int) -> Spectrum:
         """``prob.lowest(k)`` timed as ``spectrum`` and split into ``factorization`` (of A − σB,
         once per problem) and ``eigensolve`` (the rest), so reports show where time goes."""
         f0 = prob.timer.factor
@@ -216,7 +226,7 @@ class Pipeline:
                                       + time.perf_counter() - t0 - fact)
         return out
 
-    def spectrum(self, h: Class, order: int = 1, k: int = 10) -> Any:
+    def spectrum(self, h: Class, order: int = 1, k: int = 10) -> Spectrum:
         """Stage 4: the lowest k eigenpairs of the bundle Laplacian (P1 or P2), every copy of
         the k-th eigenvalue included; the factorization is kept for larger k."""
         h = tuple(int(x) for x in h)
@@ -240,14 +250,14 @@ class Pipeline:
 
     @property
     def free_cocycles(self) -> np.ndarray:
-        """Integer cocycles z_j the ``--phases`` θ_j refer to (ω = exp(2πi Σ θ_j z_j)): dual to
+        """Integer cocycles z_j the ``phases`` θ_j refer to (ω = exp(2πi Σ θ_j z_j)): dual to
         the named loops when those are a basis of H_1 mod torsion (so θ_j is the holonomy
         phase around loop j, e.g. the meridian of a knot), else the topology's own basis."""
         return self._free_basis[0]
 
     @property
     def phase_loops(self) -> list[str]:
-        """Names of the loops the ``--phases`` are holonomies around ([] when they refer to the
+        """Names of the loops the ``phases`` are holonomies around ([] when they refer to the
         topology's own basis)."""
         if not self._free_basis[1]:
             return []
@@ -259,13 +269,17 @@ class Pipeline:
         free = tuple(float(x) for x in (free or []))
         torsion = tuple(int(x) for x in (torsion or []))
         if not all(np.isfinite(free)):
-            raise BundleError("--phases must be finite numbers (turns, e.g. 0.5)")
+            raise BundleError("$phases must be finite numbers (turns, e.g. 0.5)",
+                              field="phases", value=list(free))
         if free and len(free) != topo.h1_rank:
-            raise BundleError(f"--phases needs {topo.h1_rank} entries (one per free generator "
-                              f"of H_1), got {len(free)}")
+            raise BundleError(f"$phases needs {topo.h1_rank} entries (one per free generator "
+                              f"of H_1), got {len(free)}", field="phases", value=list(free),
+                              limit=int(topo.h1_rank))
         if torsion and len(torsion) != len(topo.torsion_orders):
-            raise BundleError(f"--roots needs {len(topo.torsion_orders)} integers (torsion "
-                              f"orders {list(topo.torsion_orders)}), got {len(torsion)}")
+            raise BundleError(f"$roots needs {len(topo.torsion_orders)} integers (torsion "
+                              f"orders {list(topo.torsion_orders)}), got {len(torsion)}",
+                              field="roots", value=list(torsion),
+                              limit=len(topo.torsion_orders))
         return ("character", free, torsion)
 
     def character_bundle(self, free: list[float] | None = None,
@@ -285,7 +299,7 @@ class Pipeline:
 
     def character_spectrum(self, free: list[float] | None = None,
                            torsion: list[int] | None = None, order: int = 1,
-                           k: int = 10) -> Any:
+                           k: int = 10) -> Spectrum:
         """Stage 4 for a complex flat bundle (:meth:`character_bundle`); the Laplacian is
         Hermitian (§8)."""
         key = (*self._character_key(free, torsion), int(order))
@@ -330,7 +344,8 @@ class Pipeline:
         lam = spec.eigenvalues
         if b.trivial and lam[eigen] < 1e-8 * max(1.0, abs(float(lam[-1]))):
             raise BundleError(f"eigenfunction {eigen} of the trivial bundle is constant and has "
-                              "no zero set: choose other phases or a higher --eigen")
+                              "no zero set: choose other $phases or a higher $eigen",
+                              field="eigen", value=int(eigen))
         vec = np.asarray(spec.eigenvectors[:, eigen])
         tol = MULTIPLICITY_RTOL * max(abs(float(lam[eigen])), abs(float(spec.shift)) / 0.01)
         mult = int(np.count_nonzero(np.abs(lam - lam[eigen]) <= tol))
@@ -345,7 +360,7 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stage 5
     def surface(self, h: Class, order: int = 1, k: int = 10, eigen: int = 0,
-                crossings: str | None = None) -> Any:
+                crossings: str | None = None) -> ZeroSurface:
         """Stage 5: the zero set of eigenfunction ``eigen`` in the local trivializations,
         with its near-crossings resolved unless ``crossings`` (default
         :attr:`crossings`) is ``"raw"`` (:meth:`_resolved`). Extracted once per class,
@@ -365,11 +380,11 @@ class Pipeline:
                 raise BundleError(
                     "H^1(M;Z2) = 0 here, so there is no nontrivial real line bundle and the "
                     "lowest eigenfunction (a constant) has no zero surface: choose a higher "
-                    "--eigen")
+                    "$eigen", field="eigen", value=int(eigen))
             raise BundleError(
                 f"eigenfunction {eigen} of the trivial bundle is constant (on each connected "
-                "piece) and has no zero set: choose a nontrivial class (--flip / --holonomy) "
-                "or a higher --eigen")
+                "piece) and has no zero set: choose a nontrivial class ($flip / $holonomy) "
+                "or a higher $eigen", field="eigen", value=int(eigen))
         vec = np.asarray(spec.eigenvectors[:, eigen])
         if mode == "raw":
             return self._zero_set((h, int(order), int(eigen)), vec, lambda: self._timed(
@@ -377,7 +392,8 @@ class Pipeline:
         return self._zero_set((h, int(order), int(eigen), mode), vec,
                               lambda: self._resolved(h, order, k, eigen, vec))
 
-    def _resolved(self, h: Class, order: int, k: int, eigen: int, vec: np.ndarray) -> Any:
+    def _resolved(self, h: Class, order: int, k: int, eigen: int, vec: np.ndarray
+                  ) -> ZeroSurface:
         """The zero set of ``vec`` with its near-crossings decided
         (:func:`..stages.crossings.resolve_section`; the factors, solved only when asked for,
         are the generators' lowest eigenfunctions when ``vec`` is the lowest of a class that
@@ -414,27 +430,29 @@ class Pipeline:
         surf.crossings = info
         return surf
 
-    def cut(self, h: Class, phi: float = 0.5) -> tuple[Any, Any]:
+    def cut(self, h: Class, phi: float = 0.5) -> tuple[ZeroSurface, HarmonicCut]:
         """The harmonic cut {u ≡ φ mod 1} of the class h (§10.3): (surface, potential).
         Raises :class:`..stages.cuts.CutError` when h has no integer lift."""
         from ..stages.cuts import cut_surface, harmonic_potential, integer_lift
 
         if not np.isfinite(phi):
-            raise BundleError("--phi must be a finite number (the level of the cut, mod 1)")
+            raise BundleError("$phi must be a finite number (the level of the cut, mod 1)",
+                              field="phi", value=float(phi))
         c = integer_lift(self.mesh, self.topology, self.basis, h)
         hc = self._timed("cut", lambda: harmonic_potential(self.mesh, c))
         return cut_surface(self.mesh, hc, phi), hc
 
     def generator_class(self, i: int) -> Class:
         """The class dual to generator i (0-based, the basis order): holonomy −1 around it
-        only. Raises ValueError when there is no such generator."""
+        only. Raises :class:`InputError` (a ValueError) when there is no such generator."""
         n = self.basis.n
         if n == 0:
             raise ValueError("H^1(M;Z2) = 0 here, so there is no nontrivial real line bundle "
                              "and no class to cut along")
         if not 0 <= i < n:
-            raise ValueError(f"--generator {i} is out of range: there are {n} generators "
-                             f"({', '.join(self.generator_names) or 'none'})")
+            raise InputError(f"$generator {i} is out of range: there are {n} generators "
+                             f"({', '.join(self.generator_names) or 'none'})",
+                             field="generator", value=int(i), limit=n - 1)
         return tuple(int(j == i) for j in range(n))
 
     def run(self, holonomy: list[int] | None = None, order: int = 1, k: int = 10,

@@ -32,10 +32,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from ..errors import SolverError
 from ..mesh.tetmesh import TetMesh
 from ..stages.borth import fix_phase
-from ..stages.fem import _psi_array, element_matrices, tet_dofs
-from ..stages.spectrum import CLUSTER_RTOL, Spectrum, _Timer, checked_k, cluster_end, max_eigenpairs
+from ..stages.fem import element_matrices, psi_array, tet_dofs
+from ..stages.spectrum import CLUSTER_RTOL, Spectrum, Timer, checked_k, cluster_end, max_eigenpairs
 from .partition import partition
 from .petsc_env import import_slepc
 
@@ -76,7 +77,7 @@ class SlepcProblem:
         rank, size = comm.getRank(), comm.getSize()
         self.order, self.solver = int(order), solver
         dofs, n = tet_dofs(mesh, self.order)
-        ps = _psi_array(psi, self.order, mesh.n_tets)
+        ps = psi_array(psi, self.order, mesh.n_tets)
         self.cplx = ps is not None and np.iscomplexobj(ps)
         self.n = int(n)
         part = partition(mesh.corners.mean(axis=1), dofs, self.n, size)
@@ -107,7 +108,7 @@ class SlepcProblem:
         ok = dB > 0
         s = float(np.median(np.abs(dA[ok]) / np.abs(dB[ok]))) / max(self.n, 1) ** (2.0 / 3.0)
         self.sigma = -0.01 * (s if s > 0 else 1.0) if shift is None else float(shift)
-        self.timer = _Timer()
+        self.timer = Timer()
         self.assembly_seconds = time.perf_counter() - t0
         self._eps = None
         self._starts = 0
@@ -221,15 +222,17 @@ class SlepcProblem:
             eps.solve()
         except self._PETSc.Error as exc:
             other = "slepc-iterative" if self.solver == "slepc" else "slepc"
-            raise RuntimeError(f"the {self.solver} eigensolve failed (PETSc error {exc.ierr}, "
-                               f"see PETSc's message above): try --solver {other}") from exc
+            raise SolverError(f"the {self.solver} eigensolve failed (PETSc error {exc.ierr}, "
+                              f"see PETSc's message above): try $solver {other}",
+                              field="solver", value=self.solver, allowed=[other]) from exc
         self.timer.solve += time.perf_counter() - t
         self.timer.n_solves += int(eps.getIterationNumber())
         nconv = eps.getConverged()
         if nconv < nev:
             reason = eps.getConvergedReason()
-            raise RuntimeError(f"SLEPc found {nconv} of {nev} eigenpairs (reason {reason}): "
-                               "raise the mesh quality or use --solver slepc")
+            raise SolverError(f"SLEPc found {nconv} of {nev} eigenpairs (reason {reason}): "
+                              "raise the mesh quality or use $solver slepc",
+                              field="solver", value=self.solver, allowed=["slepc"])
         vals, vecs = [], []
         for i in range(nconv):
             v = self.A.createVecRight()
