@@ -31,6 +31,7 @@ from flatbundle.core.app import presets as ps
 from flatbundle.core.mesh.quality import mesh_quality
 from flatbundle.core.meshing import domains as dm
 from flatbundle.core.meshing import knots as kn
+from flatbundle.core.meshing.resolution import Resolution
 
 GRID = [  # (edge_length_fac, num_opt_iter, stop_energy)
     (0.05, 2, 10.0), (0.05, 5, 20.0), (0.05, 20, 10.0), (0.05, 80, 10.0),
@@ -142,7 +143,7 @@ def _tetgen(V, F, res: str):
     from flatbundle.core.meshing.surfaces import _check_input_surface
 
     vol = _check_input_surface(V, F, "surface")
-    h = dm.gmsh_size(dm.mesh_params(res), V)
+    h = Resolution.parse(res).gmsh_size(V)
     pts, tets = tetgen.TetGen(V, F if vol > 0 else F[:, [0, 2, 1]]).tetrahedralize(
         switches=f"pq1.5/10Ya{h ** 3 / 6 * 2 ** 0.5:.6g}Q")[:2]
     mesh = dm.validate_domain_mesh(pts, tets, 1, abs(vol))
@@ -191,8 +192,8 @@ def surface_table(resolutions: list[str], threads: int,
                         if d is None:
                             continue
                     else:
-                        d = surface_domain(V, F, domain, resolution=res, mesher=mesher,
-                                           use_cache=False, name=label, loops=loops,
+                        d = surface_domain(V, F, domain, resolution=Resolution.parse(res),
+                                           mesher=mesher, use_cache=False, name=label, loops=loops,
                                            component_names="ABCD"[:len(loops)])
                 except Exception as exc:  # report and continue
                     print(f"{label:14s} {res:8s} {mesher:8s} failed: {exc}", flush=True)
@@ -271,7 +272,8 @@ def main() -> None:
                 d = dm.link_complement(ps.preset_curves(p.domain), p.domain["tube_radius"],
                                        p.domain.get("segments", 12),
                                        container=p.domain.get("container", "box"),
-                                       resolution=params, use_cache=False, mesher="tetwild",
+                                       resolution=Resolution.parse(params), use_cache=False,
+                                       mesher="tetwild",
                                        **{k: p.domain[k] for k in ("margin", "margin_abs")
                                           if k in p.domain})
             except Exception as exc:  # report and continue the grid

@@ -109,7 +109,7 @@ def plot_noise_study(out: Path, quick: bool) -> dict:
     from flatbundle.core.app.pipeline import Pipeline
     from flatbundle.core.app.plots import study_plot
     from flatbundle.core.app.presets import load_preset, noisy_solid_tube, preset_curves
-    from flatbundle.core.meshing import domains as dm
+    from flatbundle.core.meshing.resolution import Resolution
 
     d = load_preset("solid-torus-noisy").domain
     noises = (0.0, 0.1, 0.25, 0.4) if quick else (0.0, 0.05, 0.1, 0.15, 0.25, 0.35, 0.45)
@@ -117,7 +117,7 @@ def plot_noise_study(out: Path, quick: bool) -> dict:
     for noise in noises:
         dom = noisy_solid_tube(preset_curves(d), float(d["tube_radius"]),
                                int(d.get("segments", 12)), noise, int(d.get("noise_seed", 0)),
-                               resolution=dm.mesh_params("coarse" if quick else "default"),
+                               resolution=Resolution.parse("coarse" if quick else "default"),
                                name=f"solid-torus-noise{noise:g}")
         res = Pipeline(dom).run(flip=["core-1"], k=2)
         topo = res.surface.topology()

@@ -91,8 +91,10 @@ def test_identical_points_blame_the_curve_not_the_tube_radius(capsys, tmp_path):
 # ---------------------------------------------------------------------- silently accepted
 def test_resolution_on_a_mesh_file_and_empty_phases_are_refused(capsys, tmp_path):
     run_json(capsys, "mesh", "torus3", "--resolution", "coarse", "--out", tmp_path / "t3.npz")
+    line = fails(capsys, "info", tmp_path / "t3.npz", "--resolution", "preview")
+    assert "is a mesh already" in line and "'preview'" in line
     line = fails(capsys, "info", tmp_path / "t3.npz", "--resolution", "bogus")
-    assert "is a mesh already" in line and "'bogus'" in line
+    assert "unknown resolution 'bogus'" in line  # refused where it is parsed, at the edge
     line = fails(capsys, "info", tmp_path / "t3.npz", "--resolution", "adaptive")
     assert "meshed already" in line and "use coarse" not in line
     assert "empty" in fails(capsys, "spectrum", "torus3", "--resolution", "coarse",

@@ -20,6 +20,9 @@ from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.meshing import cache as mc
 from flatbundle.core.meshing import curves as cv
 from flatbundle.core.meshing import domains as dm
+from flatbundle.core.meshing.resolution import Resolution
+
+COARSE = Resolution("coarse")
 
 
 @pytest.fixture
@@ -31,7 +34,7 @@ def cache(tmp_path, monkeypatch):
 
 def unknot():
     pytest.importorskip("gmsh")
-    return dm.link_complement(cv.unknot(1.0, 96), 0.3, 10, margin_abs=0.6, resolution="coarse",
+    return dm.link_complement(cv.unknot(1.0, 96), 0.3, 10, margin_abs=0.6, resolution=COARSE,
                               mesher="gmsh")
 
 
@@ -65,7 +68,7 @@ def test_an_entry_that_fails_validation_is_replaced_by_the_same_request(cache, c
     entry = Path(d.info["cache_file"])
     if wrong == "another domain's":
         other = dm.link_complement(cv.unknot(1.0, 96), 0.25, 10, margin_abs=0.6,
-                                   resolution="coarse", mesher="gmsh")
+                                   resolution=COARSE, mesher="gmsh")
         entry.write_bytes(Path(other.info["cache_file"]).read_bytes())
     else:
         cube = box_mesh(3)

@@ -14,6 +14,9 @@ from flatbundle.core.meshing import curves as cv
 from flatbundle.core.meshing import domains as dm
 from flatbundle.core.meshing import knots as kn
 from flatbundle.core.meshing import surfaces as sf
+from flatbundle.core.meshing.resolution import Resolution
+
+COARSE = Resolution("coarse")
 
 FIX = Path(__file__).parent / "fixtures"
 FIXTURES = sorted(p.stem for p in FIX.glob("*.npz"))
@@ -178,9 +181,9 @@ def test_validation_catches_wrong_boundary_count_and_volume():
 
 def test_bad_resolution_and_params():
     with pytest.raises(MeshError, match="unknown resolution"):
-        dm.mesh_params("ultra")
+        Resolution.parse("ultra")
     with pytest.raises(MeshError, match="unknown meshing parameters"):
-        dm.mesh_params("coarse", edgelen=0.1)
+        COARSE.tetwild_params(edgelen=0.1)
 
 
 # ---------------------------------------------------------------------- presets
@@ -218,7 +221,7 @@ def test_live_unknot_complement_and_cache(tmp_path, monkeypatch):
         pytest.skip("no fTetWild on this platform")
     monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
     cs = cv.unknot(1.0, 96)
-    d = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", num_threads=2,
+    d = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE, num_threads=2,
                            mesher="tetwild")
     box = np.prod(d.box[1] - d.box[0])
     exact = box - kn.tube_volume_exact(cs, 0.3, 10)
@@ -226,7 +229,7 @@ def test_live_unknot_complement_and_cache(tmp_path, monkeypatch):
     assert d.mesh.n_boundary_components == 2
     assert d.info["cached"] is False
     assert len(list((tmp_path / "meshes").glob("*.npz"))) == 1
-    d2 = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", num_threads=2,
+    d2 = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE, num_threads=2,
                             mesher="tetwild")
     assert d2.info["cached"] is True
     np.testing.assert_array_equal(d2.mesh.tets, d.mesh.tets)

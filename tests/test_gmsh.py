@@ -13,7 +13,10 @@ from flatbundle.core.meshing import domains as dm
 from flatbundle.core.meshing import knots as kn
 from flatbundle.core.meshing.cache import _cache_key
 from flatbundle.core.meshing.gmsh_bridge import gmsh_available, gmsh_unavailable_reason
+from flatbundle.core.meshing.resolution import Resolution
 from flatbundle.core.meshing.surfaces import box_surface
+
+COARSE = Resolution("coarse")
 
 pytestmark = pytest.mark.skipif(not gmsh_available(), reason=str(gmsh_unavailable_reason()))
 
@@ -83,19 +86,19 @@ def test_tube_sampling_follows_the_level_edge_length():
 def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):
     monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
     cs = cv.unknot(1.0, 96)
-    a = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", use_cache=False)
-    b = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
+    a = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE, use_cache=False)
+    b = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE)
     assert a.info["mesher"] == b.info["mesher"] == "gmsh" and b.info["cached"] is False
     np.testing.assert_array_equal(a.mesh.points, b.mesh.points)
     np.testing.assert_array_equal(a.mesh.tets, b.mesh.tets)
-    c = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
+    c = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE)
     assert c.info["cached"] is True
     np.testing.assert_array_equal(c.mesh.tets, a.mesh.tets)
     tw = _cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "tetwild"})
     gm = _cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "gmsh"})
     assert tw != gm
     with pytest.raises(dm.MeshError, match="unknown mesher"):
-        dm.link_complement(cs, 0.3, 10, resolution="coarse", mesher="netgen")
+        dm.link_complement(cs, 0.3, 10, resolution=COARSE, mesher="netgen")
 
 
 def test_hopf_link_in_ball_via_gmsh(cache):
@@ -150,7 +153,7 @@ def test_solid_tube_via_gmsh(cache):
 def test_user_surfaces_keep_tetwild_unless_asked(cache):
     s = box_surface([0, 0, 0], [1, 1, 1])
     assert dm.resolve_mesher("auto", generated=False) == "tetwild"
-    d = dm.complement_in_box([s], margin_abs=0.5, resolution="coarse", mesher="gmsh")
+    d = dm.complement_in_box([s], margin_abs=0.5, resolution=COARSE, mesher="gmsh")
     assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 2
     assert abs(d.mesh.euclidean_volumes.sum() - 7.0) < 1e-9
 

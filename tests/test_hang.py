@@ -18,9 +18,12 @@ from flatbundle.core.mesh.surface_files import read_surface_file
 from flatbundle.core.meshing import isolated
 from flatbundle.core.meshing import knots as kn
 from flatbundle.core.meshing.gmsh_bridge import gmsh_available, remesh_surface
+from flatbundle.core.meshing.resolution import Resolution
 from flatbundle.core.meshing.surfaces import sphere_surface
 from flatbundle.core.meshing.tetwild import tetwild_available
 from flatbundle.core.meshing.user_surfaces import surface_domain
+
+COARSE = Resolution("coarse")
 
 FIXTURES = Path(__file__).parent / "fixtures"
 S = FIXTURES / "surfaces"
@@ -54,7 +57,7 @@ def test_the_genus2_union_meshes_and_the_report_says_what_was_stopped(monkeypatc
     monkeypatch.delenv(isolated.ENV_LIMIT, raising=False)
     monkeypatch.setattr(isolated, "REMESH_BASE_SECONDS", 2.0)
     monkeypatch.setattr(isolated, "PER_TRIANGLE", 0.0)
-    d = surface_domain(V, F, "solid", resolution="coarse", use_cache=False)
+    d = surface_domain(V, F, "solid", resolution=COARSE, use_cache=False)
     err = capsys.readouterr().err
     assert d.info["remesh_timed_out"] and d.mesh.n_tets > 0
     assert "remeshing of 2972 triangles did not finish within 2 s" in d.info["mesher_reason"]
@@ -111,7 +114,7 @@ def test_a_sphere_far_from_the_origin_meshes(mesher, monkeypatch):
     """fTetWild never returned on a sphere 1e9 from the origin."""
     monkeypatch.setenv(isolated.ENV_LIMIT, "30")
     V, F = sphere_surface((1e9, 0, 0), 1.0, 3)
-    d = surface_domain(V, F, "solid", resolution="coarse", mesher=mesher, use_cache=False)
+    d = surface_domain(V, F, "solid", resolution=COARSE, mesher=mesher, use_cache=False)
     assert d.info["mesher"] == mesher
     assert d.mesh.euclidean_volumes.sum() == pytest.approx(4 / 3 * np.pi, rel=0.02)
     assert np.abs(d.mesh.points.mean(axis=0) - [1e9, 0, 0]).max() < 0.2
@@ -235,7 +238,7 @@ def test_a_preset_whose_gmsh_call_is_stopped_is_meshed_by_ftetwild(monkeypatch, 
 
     monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
     monkeypatch.setattr(gmsh_bridge, "mesh_region", stopped)
-    d = dm.link_complement(cv.unknot(1.0, 96), 0.3, 10, margin_abs=0.6, resolution="coarse")
+    d = dm.link_complement(cv.unknot(1.0, 96), 0.3, 10, margin_abs=0.6, resolution=COARSE)
     err = capsys.readouterr().err
     assert calls == [1] and d.info["mesher"] == "tetwild" and not d.info.get("retries")
     assert d.info["mesher_reason"].startswith("gmsh (delaunay) on 2000 boundary triangles did "
@@ -267,7 +270,7 @@ def test_a_complement_with_every_mesher_stopped_names_both(monkeypatch, domain):
     monkeypatch.setenv(isolated.ENV_LIMIT, "0.05")
     V, F = sphere_surface((0, 0, 0), 1.0, 2)
     with pytest.raises(isolated.MeshError) as info:
-        surface_domain(V, F, domain, resolution="coarse", use_cache=False)
+        surface_domain(V, F, domain, resolution=COARSE, use_cache=False)
     msg = str(info.value)
     assert msg.startswith("gmsh (delaunay) on") and "; then fTetWild on" in msg
     assert msg.count("try a coarser resolution") == 1

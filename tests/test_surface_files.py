@@ -11,7 +11,10 @@ from flatbundle.core.app.cli import main
 from flatbundle.core.mesh.surface_files import read_surface_file
 from flatbundle.core.mesh.tetmesh import MeshError
 from flatbundle.core.meshing.gmsh_bridge import gmsh_available
+from flatbundle.core.meshing.resolution import Resolution
 from flatbundle.core.meshing.user_surfaces import surface_domain, winding_number
+
+COARSE = Resolution("coarse")
 
 S = Path(__file__).parent / "fixtures" / "surfaces"
 needs_gmsh = pytest.mark.skipif(not gmsh_available(), reason="gmsh does not load here")
@@ -111,7 +114,7 @@ def test_fallback_to_tetwild_when_gmsh_fails(monkeypatch):
 
     monkeypatch.setattr(domains, "_finish_gmsh", broken)
     V, F = read_surface_file(S / "ascii-torus.ply")
-    d = surface_domain(V, F, "solid", resolution="coarse")
+    d = surface_domain(V, F, "solid", resolution=COARSE)
     assert d.info["mesher"] == "tetwild"
     assert "gmsh failed" in d.info["mesher_reason"] and "fTetWild" in d.info["mesher_reason"]
     assert d.mesh.n_boundary_components == 1
@@ -145,7 +148,7 @@ def test_a_surface_much_finer_than_the_resolution_is_remeshed():
     from flatbundle.core.meshing.surfaces import sphere_surface
 
     V, F = sphere_surface([0, 0, 0], 1.0, 5)  # 20k triangles; coarse wants ~0.28 edges
-    d = surface_domain(V, F, "solid", resolution="coarse", use_cache=False)
+    d = surface_domain(V, F, "solid", resolution=COARSE, use_cache=False)
     assert d.info["mesher"] == "gmsh" and d.info["surface_remeshed"] is True
     assert d.info["input_triangles"] == len(F) and d.info["remeshed_triangles"] < len(F) / 5
     assert d.mesh.n_boundary_components == 1
@@ -299,7 +302,7 @@ def test_a_remeshed_surface_is_meshed_with_netgen_at_once():
     from flatbundle.core.meshing.user_surfaces import SLIVER_DEGREES
 
     V, F = read_surface_file(S / "flat-text.obj")
-    d = surface_domain(V, F, "box", resolution="coarse")
+    d = surface_domain(V, F, "box", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.info["surface_remeshed"]
     assert d.info["mesher_reason"].endswith("remeshed surface, Netgen-optimized")
     assert d.info["gmsh_optimize"] == "netgen" and "sliver_retry" not in d.info
@@ -315,15 +318,15 @@ def test_slivers_gmsh_cannot_fix_fall_back_to_tetwild(monkeypatch):
     from flatbundle.core.meshing import user_surfaces
 
     V, F = read_surface_file(S / "ascii-torus.ply")
-    d = surface_domain(V, F, "solid", resolution="coarse")
+    d = surface_domain(V, F, "solid", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and "sliver_retry" not in d.info
     assert d.info["mesher_reason"] == "clean surface: closed, oriented, not self-intersecting"
     monkeypatch.setattr(user_surfaces, "SLIVER_DEGREES", 89.0)
-    d = surface_domain(V, F, "solid", resolution="coarse")
+    d = surface_domain(V, F, "solid", resolution=COARSE)
     assert d.info["mesher"] == "tetwild" and d.mesh.n_boundary_components == 1
     assert d.info["mesher_reason"].startswith("gmsh mesh has slivers (min dihedral ")
     assert d.info["mesher_reason"].endswith("Netgen's optimizer): fTetWild")
-    g = surface_domain(V, F, "solid", resolution="coarse", mesher="gmsh")
+    g = surface_domain(V, F, "solid", resolution=COARSE, mesher="gmsh")
     assert g.info["mesher"] == "gmsh" and "sliver_retry" in g.info
     # a mesh made with Netgen's optimizer already (a remeshed surface) is not made again
     with pytest.raises(user_surfaces.Slivers, match="with Netgen's optimizer"):

@@ -34,6 +34,10 @@ start level's, h_near the one asked for on Σ, h_sigma the one met, :func:`sigma
 are ``Domain.info["adaptive"]`` = {"adaptive_rounds": [...], "adaptive_converged": bool, and
 "adaptive_note" when the rounds did not settle}, keys of the JSON reports of ``surface`` and
 ``run``.
+
+Adaptive refinement is a strategy, not a resolution: the user spells it ``adaptive`` where a
+resolution goes (``--resolution``, the job's ``"resolution"``), and :meth:`MeshPlan.parse` turns
+that spelling, once at the edge, into the strategy and its base :class:`Resolution`.
 """
 
 from __future__ import annotations
@@ -48,12 +52,15 @@ import numpy as np
 
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
+from ..meshing.resolution import UNSET, Resolution
 from ..stages.zeroset import TOPOLOGY_KEYS
 from .pipeline import Pipeline, check_crossings
 from .sources import Source, UsageError
 
+#: the user's spelling of the adaptive strategy, where a resolution goes
+ADAPTIVE = "adaptive"
 #: the first round's uniform level
-ADAPTIVE_START = "coarse"
+ADAPTIVE_START = Resolution(level="coarse")
 #: at most this many rounds (solves)
 MAX_ROUNDS = 4
 #: the near-surface size shrinks by this factor per round
@@ -65,6 +72,29 @@ AREA_RTOL = 0.03
 #: crossed tets where |∇f| is below this × its median are counted as near a saddle of f
 CRITICAL_RATIO = 0.3
 #: the surface invariants that must agree between two successive rounds
+
+
+@dataclass(frozen=True)
+class MeshPlan:
+    """How a source is meshed: ``strategy`` ``uniform`` (once, at ``resolution``) or
+    ``adaptive`` (from ``resolution``, remeshed near the zero surface round after round)."""
+
+    resolution: Resolution = UNSET
+    strategy: str = "uniform"
+
+    @classmethod
+    def parse(cls, value: Any) -> MeshPlan:
+        """The edge's one parse: ``"adaptive"`` → the adaptive strategy from
+        ``ADAPTIVE_START``; a MeshPlan as is; anything else through :meth:`Resolution.parse`."""
+        if isinstance(value, MeshPlan):
+            return value
+        if isinstance(value, str) and value == ADAPTIVE:
+            return cls(ADAPTIVE_START, ADAPTIVE)
+        return cls(Resolution.parse(value))
+
+    @property
+    def adaptive(self) -> bool:
+        return self.strategy == ADAPTIVE
 
 
 @dataclass(frozen=True)
@@ -166,8 +196,8 @@ def surface_samples(surface: Any) -> np.ndarray:
 
 def _remesher(arg: str, mesher: str | None, tube_radius: float | None, domain: str | None,
               margin: float | None, surface: tuple | None = None
-              ) -> tuple[Callable[[str, tuple | None], Source], Any]:
-    """``mesh(level, size_field) -> Source`` for a knot / link complement, a surface file or
+              ) -> tuple[Callable[[Resolution, tuple | None], Source], Any]:
+    """``mesh(resolution, size_field) -> Source`` for a knot / link complement, a surface file or
     the ``surface`` (V, F) named ``arg``, and the preset (or None)."""
     from ..mesh.surface_files import CURVE_SUFFIXES, SURFACE_SUFFIXES, read_surface_file
     from .presets import build_preset_domain, list_presets, load_preset
@@ -212,22 +242,20 @@ SURFACE_NOTES = ("flat_triangles_flipped", "remesh_reason", "surface_remeshed",
 
 
 def _surface_remesher(V: np.ndarray, F: np.ndarray, name: str, which: str,
-                      margin: float | None) -> Callable[[str, tuple | None], Source]:
-    """``mesh(level, size_field)`` for a surface (V, F) (the solid it bounds or its complement
+                      margin: float | None) -> Callable[[Resolution, tuple | None], Source]:
+    """``mesh(resolution, size_field)`` for a surface (V, F) (the solid it bounds or its complement
     in a box or a ball), by gmsh only (no fTetWild fallback: a failure is the user's error).
     The first call checks the surface and remeshes it when it is much finer than the level
     (:func:`..meshing.user_surfaces.maybe_remesh`); every later call meshes that same surface
     (``domain.surfaces[0]``), so that the rounds differ only by the size field."""
-    from ..meshing.user_surfaces import DOMAINS as SURFACE_DOMAINS
-    from ..meshing.user_surfaces import surface_domain
+    from ..meshing.user_surfaces import DOMAINS, surface_domain
 
-    if which not in SURFACE_DOMAINS:
-        raise UsageError(f"unknown --domain {which!r}: choose one of "
-                         f"{', '.join(SURFACE_DOMAINS)}")
+    if which not in DOMAINS:
+        raise UsageError(f"unknown --domain {which!r}: choose one of {', '.join(DOMAINS)}")
     kw = dict(name=name, margin=0.25 if margin is None else margin, mesher="gmsh")
     first: dict = {}
 
-    def mesh(level: str, sf: tuple | None) -> Source:
+    def mesh(level: Resolution, sf: tuple | None) -> Source:
         if not first:
             d = _gmsh_only(lambda: surface_domain(V, F, which, resolution=level,
                                                   size_field=sf, **kw))
@@ -298,7 +326,7 @@ def stable(a: dict, b: dict, area_rtol: float = AREA_RTOL) -> bool:
 
 def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str] | None = None,
                     order: int | None = None, k: int | None = None, eigen: int | None = None,
-                    solver: str = "auto", start: str = ADAPTIVE_START,
+                    solver: str = "auto", start: Resolution = ADAPTIVE_START,
                     max_rounds: int = MAX_ROUNDS, area_rtol: float = AREA_RTOL,
                     mesher: str | None = None, tube_radius: float | None = None,
                     domain: str | None = None, margin: float | None = None,
@@ -377,4 +405,25 @@ def open_adaptive(args: Any, arg: str, holonomy: list[int] | None,
                            getattr(args, "k", None), getattr(args, "eigen", None),
                            solver=getattr(args, "solver", "auto"), mesher=args.mesher,
                            tube_radius=args.tube_radius, domain=args.domain,
-                           margin=args.margin, crossings=getattr(args, "crossings", "resolve"))
+                           margin=args.margin, crossings=getattr(args, "crossings", "resolve"),
+                           start=args.resolution.resolution)
+
+
+def adaptive_from_spec(spec: dict, start: Resolution = ADAPTIVE_START) -> SolvedSource:
+    """:func:`adaptive_source` for a Blender job's spec (:func:`.sources.source_from_spec`'s
+    kinds): a preset (knot and link complements) or a surface; other kinds are refused."""
+    from .sources import spec_domain, spec_surface
+
+    source = spec.get("source") or {}
+    kind = source.get("kind")
+    common = (spec.get("holonomy"), None, spec.get("order"), spec.get("k"), spec.get("eigen"))
+    crossings = spec.get("crossings") or "resolve"
+    if kind == "preset":
+        return adaptive_source(str(source.get("name")), *common, start=start,
+                               crossings=crossings)
+    if kind == "surface":
+        return adaptive_source(str(source.get("name") or "surface"), *common, start=start,
+                               mesher=spec.get("mesher"), domain=spec_domain(spec),
+                               crossings=crossings, surface=spec_surface(source))
+    raise UsageError("Adaptive resolution remeshes a knot or link preset or a surface: "
+                     "choose another resolution for a curve or a mesh file.")

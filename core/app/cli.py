@@ -17,7 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from ..mesh.tetmesh import MeshError
+from ..meshing.resolution import ResolutionError
+from ..meshing.user_surfaces import DOMAINS
 from ..progress import Cancelled
+from .adaptive import MeshPlan
 from .mpi_ranks import error_line, on_ranks
 from .report import emit, spectrum_report, topology_summary
 from .sources import UsageError, open_source
@@ -98,13 +101,23 @@ def _finite(text: str) -> float:
     return x
 
 
+def _plan(text: str) -> MeshPlan:
+    """argparse type of ``--resolution``: the one parse of the user's resolution (a level, a
+    glued count or ``adaptive``) into a :class:`.adaptive.MeshPlan`."""
+    try:
+        return MeshPlan.parse(text)
+    except ResolutionError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _open(args: argparse.Namespace, arg: str) -> Any:
-    if args.resolution == "adaptive":  # refined near the class's zero surface (.adaptive)
+    plan = args.resolution
+    if plan.adaptive:  # refined near the class's zero surface (.adaptive)
         from .adaptive import open_adaptive
 
         return open_adaptive(args, arg, _ints(getattr(args, "holonomy", None), "--holonomy"),
                              _names(getattr(args, "flip", None)))
-    return open_source(arg, args.resolution, domain=args.domain, margin=args.margin,
+    return open_source(arg, plan.resolution, domain=args.domain, margin=args.margin,
                        mesher=args.mesher, tube_radius=args.tube_radius)
 
 
@@ -336,11 +349,11 @@ def build_parser() -> argparse.ArgumentParser:
                         ".stl .ply .off, see --domain), knot/link polyline file (.txt .xyz: "
                         "x y z per line, a blank line between components), preset or glued "
                         "name")
-        sp.add_argument("--resolution", default=None,
+        sp.add_argument("--resolution", default=MeshPlan(), type=_plan,
                         help="mesh resolution for presets and surface files (coarse, preview, "
                              "default, fine; adaptive: refined near the zero surface by gmsh, for "
                              "link presets, curve files and surface files)")
-        sp.add_argument("--domain", default=None, choices=("solid", "box", "ball"),
+        sp.add_argument("--domain", default=None, choices=DOMAINS,
                         help="surface files: the solid it bounds (default), or its complement "
                              "in a box or a ball; curve files: box (default) or ball")
         sp.add_argument("--margin", type=_finite, default=None,

@@ -19,7 +19,8 @@ The spec (all keys but ``source`` optional)::
      "source": {"kind": "preset", "name": "trefoil"}
              | {"kind": "surface", "path": "surface.npz", "name": "Torus"}  # vertices, triangles
              | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
-     "domain": "solid" | "box" | "ball", "resolution": float | null,
+     "domain": "solid" | "box" | "ball",
+     "resolution": "coarse" | "preview" | "default" | "fine" | "adaptive" | N | {sizes} | null,
      "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null,
      "crossings": "resolve" | "raw",  # near-crossings of the zero set decided (default) or not
      "cut": false,  # compute: also the harmonic cut of the class (paper §10.3)
@@ -51,9 +52,12 @@ from pathlib import Path
 import numpy as np
 
 from ..mesh.tetmesh import MeshError
+from ..meshing.resolution import ResolutionError
+from ..meshing.user_surfaces import DOMAINS
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.curvature import surface_curvature
 from ..stages.surftopo import mismatched_edges
+from .adaptive import MeshPlan, adaptive_from_spec
 from .pipeline import CROSSINGS, Pipeline
 from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summary
 from .sources import Source, UsageError, source_from_spec
@@ -132,18 +136,21 @@ def _optional(test: Callable[[object], bool]) -> Callable[[object], bool]:
 
 
 def _resolution_ok(x) -> bool:
-    if isinstance(x, dict):
-        return all(isinstance(k, str) and (_is_number(v) or isinstance(v, bool))
-                   for k, v in x.items())
-    return x is None or isinstance(x, str) or (_is_number(x) and x > 0)
+    """The rule of :meth:`.adaptive.MeshPlan.parse` (the one parser; :func:`open_pipeline`
+    builds the value)."""
+    try:
+        MeshPlan.parse(x)
+    except ResolutionError:
+        return False
+    return True
 
 
 #: the spec's optional fields: (test, what it must be); ``source`` is checked apart
 SPEC_FIELDS: dict[str, tuple[Callable[[object], bool], str]] = {
     "action": (lambda x: x in ("analyze", "compute"), '"analyze" or "compute"'),
-    "domain": (lambda x: x in ("solid", "box", "ball"), '"solid", "box" or "ball"'),
-    "resolution": (_resolution_ok, "a level name, a positive number, an object of mesh "
-                   "parameters or null"),
+    "domain": (lambda x: x in DOMAINS, '"solid", "box" or "ball"'),
+    "resolution": (_resolution_ok, "a level name, \"adaptive\", a positive number, an object "
+                   "of mesh parameters or null"),
     "mesher": (_optional(lambda x: x in ("auto", "gmsh", "tetwild")),
                '"auto", "gmsh", "tetwild" or null'),
     "order": (lambda x: _is_int(x) and x in (1, 2), "1 or 2"),
@@ -203,9 +210,12 @@ def check_spec(spec) -> dict:
 
 def open_pipeline(spec: dict, progress: Progress, cancel: CancelCheck
                   ) -> tuple[Source, Pipeline]:
-    """The spec's source (meshed or loaded) and a fresh Pipeline on it."""
+    """The spec's source (meshed once at its resolution, or refined by the adaptive strategy:
+    :class:`.adaptive.MeshPlan`, parsed here) and a fresh Pipeline on it."""
     progress("meshing", 0.0)
-    src = source_from_spec(spec)
+    plan = MeshPlan.parse(spec.get("resolution"))
+    src = (adaptive_from_spec(spec, plan.resolution) if plan.adaptive
+           else source_from_spec(spec, plan.resolution))
     progress("topology", 0.0)
     return src, src.pipeline(progress=progress, cancel=cancel)
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..meshing.resolution import Resolution
 from ..stages.zeroset import TOPOLOGY_KEYS
 
 #: the two inputs of the study: preset name and how its (noisy) domain is built
@@ -68,7 +69,7 @@ def align_about_z(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return np.asarray(V, float) @ R.T, F
 
 
-def noisy_domain(case: str, noise: float, level: str, seed: int = 1,
+def noisy_domain(case: str, noise: float, level: Resolution | str, seed: int = 1,
                  mesher: str = "gmsh") -> tuple[Any, list[str], float]:
     """The case's domain with its tube surface perturbed by ``noise`` (0: the clean polyhedral
     tube, meshed the same way): (domain, the flip of its class, tube radius)."""
@@ -79,7 +80,7 @@ def noisy_domain(case: str, noise: float, level: str, seed: int = 1,
     d = preset.domain
     curves = preset_curves(d)
     r, seg = float(d["tube_radius"]), int(d.get("segments", 12))
-    params = dm.mesh_params(level)
+    params = Resolution.parse(level)
     name = f"{case}-noise{noise:g}-seed{seed}"
     if d["type"] == "solid-tube":
         dom = noisy_solid_tube(curves, r, seg, noise, seed, resolution=params, name=name,

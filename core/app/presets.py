@@ -39,6 +39,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +48,7 @@ from ..mesh.tetmesh import MeshError
 from ..mesh.trisurf import vertex_normals
 from ..meshing import domains as dm
 from ..meshing import knots as kn
+from ..meshing.resolution import Resolution
 from ..meshing.surfaces import voxel_surface
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
@@ -206,22 +208,24 @@ def noisy_solid_tube(curves: list[np.ndarray], radius: float, segments: int, noi
     return Domain(**{**d.__dict__, "curves": curves, "tube_radius": float(radius)})
 
 
-def build_preset_domain(preset: Preset | str, resolution: str | None = None,
-                        use_cache: bool = True, num_threads: int | None = None,
-                        mesher: str | None = None, size_field: tuple | None = None) -> Domain:
-    """Mesh a preset's domain (cached): ``resolution`` overrides the preset's level, ``mesher``
-    the preset's mesher (``auto``: gmsh for link complements and solid tubes when it loads,
-    fTetWild otherwise and for the voxel solids). ``size_field`` (points, tets, sizes): a
-    background size field for gmsh (link complements only, :mod:`.adaptive`)."""
+def build_preset_domain(preset: Preset | str, resolution: Any = None, use_cache: bool = True,
+                        num_threads: int | None = None, mesher: str | None = None,
+                        size_field: tuple | None = None) -> Domain:
+    """Mesh a preset's domain (cached): ``resolution`` (a :class:`Resolution`, or what
+    :meth:`Resolution.parse` takes) overrides the preset's level, ``mesher`` the preset's
+    mesher (``auto``: gmsh for link complements and solid tubes when it loads, fTetWild
+    otherwise and for the voxel solids); the meshers get the preset's ``[mesh] scale`` on it.
+    ``size_field`` (points, tets, sizes): a background size field for gmsh (link complements
+    only, :mod:`.adaptive`)."""
     if isinstance(preset, str):
         preset = load_preset(preset)
     d = preset.domain
-    level = resolution or preset.resolution
-    params = dm.mesh_params(level)
-    params["edge_length_fac"] = params["edge_length_fac"] * preset.mesh_scale
-    if num_threads is not None:
-        params["num_threads"] = int(num_threads)
+    res = Resolution.parse(resolution).over(preset.resolution)
     kind = d.get("type")
+    if kind == "glued" and size_field is None:
+        return _glued_preset(preset, res)
+    params = res.scaled(preset.mesh_scale)
+    threads = {} if num_threads is None else {"num_threads": int(num_threads)}
     name = preset.name
     mesher = mesher or preset.mesher
     if kind == "link-complement":
@@ -238,7 +242,7 @@ def build_preset_domain(preset: Preset | str, resolution: str | None = None,
         return dm.link_complement(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
                                   container=d.get("container", "box"), names=d.get("names"),
                                   resolution=params, use_cache=use_cache, name=name,
-                                  mesher=mesher, **kw)
+                                  mesher=mesher, **threads, **kw)
     if size_field is not None:
         raise PresetError(f"preset {preset.name}: adaptive meshing needs a generated knot or "
                           "link complement (its tubes are remeshed by gmsh)")
@@ -247,25 +251,27 @@ def build_preset_domain(preset: Preset | str, resolution: str | None = None,
         if d.get("noise"):
             return noisy_solid_tube(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
                                     float(d["noise"]), int(d.get("noise_seed", 0)),
-                                    resolution=params, use_cache=use_cache, name=name)
+                                    resolution=params, use_cache=use_cache, name=name, **threads)
         return dm.solid_tube(curves, float(d["tube_radius"]), int(d.get("segments", 12)),
-                             resolution=params, use_cache=use_cache, name=name, mesher=mesher)
+                             resolution=params, use_cache=use_cache, name=name, mesher=mesher,
+                             **threads)
     if kind == "solid-voxels":
         occ, loops = block_with_holes(d["cells"], float(d.get("size", 1.0)), d["holes"])
         V, F = voxel_surface(occ, float(d.get("size", 1.0)))
         names = d.get("names") or [f"hole-{k + 1}" for k in range(len(loops))]
         return dm.solid_domain(V, F, resolution=params, use_cache=use_cache, name=name,
                                loops=loops, component_names=names,
-                               mesher="tetwild" if mesher == "auto" else mesher)
-    if kind == "glued":
-        from ..manifolds.catalog import glued_domain, list_glued
-
-        gname = d.get("name", name)
-        if gname not in list_glued():
-            raise PresetError(f"preset {preset.name}: unknown glued manifold {gname!r}; known: "
-                              f"{', '.join(list_glued())}")
-        # a custom edge-length dict (the add-on's "custom") has no meaning for a glued grid
-        glevel = level if isinstance(level, str) else preset.resolution
-        return glued_domain(gname, glevel, carve_params=d.get("carve"))
+                               mesher="tetwild" if mesher == "auto" else mesher, **threads)
     raise PresetError(f"preset {preset.name}: unknown domain type {kind!r} "
                       "(link-complement, solid-tube, solid-voxels, glued)")
+
+
+def _glued_preset(preset: Preset, res: Resolution) -> Domain:
+    """A glued preset's domain at ``res`` (its level or count; custom sizes are refused)."""
+    from ..manifolds.catalog import glued_domain, list_glued
+
+    gname = preset.domain.get("name", preset.name)
+    if gname not in list_glued():
+        raise PresetError(f"preset {preset.name}: unknown glued manifold {gname!r}; known: "
+                          f"{', '.join(list_glued())}")
+    return glued_domain(gname, res.glued, carve_params=preset.domain.get("carve"))

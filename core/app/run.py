@@ -14,6 +14,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from ..progress import Progress
 from .report import dumps, topology_summary
@@ -22,7 +23,7 @@ from .report import dumps, topology_summary
 OUTPUT_FILES = {"surface": "surface.ply", "mesh": "mesh.npz", "report": "report.json"}
 
 
-def run_source(name: str, out: Path, resolution: str | None = None, order: int | None = None,
+def run_source(name: str, out: Path, resolution: Any = None, order: int | None = None,
                k: int | None = None, eigen: int | None = None,
                holonomy: list[int] | None = None, flip: list[str] | None = None,
                progress: Progress | None = None, solver: str = "auto",
@@ -30,21 +31,24 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
                mesher: str | None = None, tube_radius: float | None = None,
                write: bool = True, crossings: str = "resolve") -> dict:
     """Run ``name`` end to end and write its outputs into ``out``; returns the report.
-    ``write=False``: compute only (a non-root MPI rank of ``--solver slepc``)."""
+    ``resolution``: a :class:`.adaptive.MeshPlan`, or what its ``parse`` takes (a level, a
+    glued count, ``"adaptive"``). ``write=False``: compute only (a non-root MPI rank of
+    ``--solver slepc``)."""
     from ..mesh.surface_io import write_surface
+    from .adaptive import MeshPlan, adaptive_source
     from .sources import open_source
 
     t0 = time.perf_counter()
     if progress:
         progress("mesh", 0.0)
-    if resolution == "adaptive":  # refined near the zero surface of the class (.adaptive)
-        from .adaptive import adaptive_source
-
+    plan = MeshPlan.parse(resolution)
+    if plan.adaptive:  # refined near the zero surface of the class (.adaptive)
         src = adaptive_source(name, holonomy, flip, order, k, eigen, solver=solver,
                               mesher=mesher, tube_radius=tube_radius, domain=domain,
-                              margin=margin, progress=progress, crossings=crossings)
+                              margin=margin, progress=progress, crossings=crossings,
+                              start=plan.resolution)
     else:
-        src = open_source(name, resolution, domain=domain, margin=margin, mesher=mesher,
+        src = open_source(name, plan.resolution, domain=domain, margin=margin, mesher=mesher,
                           tube_radius=tube_radius)
     t_mesh = time.perf_counter() - t0
     preset = src.preset

@@ -13,9 +13,9 @@ from typing import Any
 
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
+from ..meshing.resolution import UNSET, Resolution
+from ..meshing.user_surfaces import DOMAINS
 from .pipeline import Pipeline
-
-DOMAINS = ("solid", "box", "ball")
 
 
 class UsageError(ValueError):
@@ -85,7 +85,7 @@ def known_names() -> list[str]:
     return sorted(set(_glued_names()) | set(_preset_names()))
 
 
-def open_source(arg: str, resolution: str | None = None, domain: str | None = None,
+def open_source(arg: str, resolution: Any = None, domain: str | None = None,
                 margin: float | None = None, mesher: str | None = None,
                 tube_radius: float | None = None) -> Source:
     """A mesh file path, a surface file (``.obj .stl .ply .off``: the solid it bounds, or its
@@ -93,9 +93,11 @@ def open_source(arg: str, resolution: str | None = None, domain: str | None = No
     :func:`..meshing.user_surfaces.surface_domain`), a preset name or a glued closed manifold
     name (presets first: a preset of a glued manifold names its loops and class). A polyline
     file (``.txt .xyz``) is a knot or link: the complement of its tubes (``tube_radius``) in a
-    box (``domain``, default) or a ball."""
+    box (``domain``, default) or a ball. ``resolution``: a :class:`Resolution` or what
+    :meth:`Resolution.parse` takes (the Python API's edge: parsed here, once)."""
     from ..mesh.surface_files import CURVE_SUFFIXES, SURFACE_SUFFIXES
 
+    resolution = Resolution.parse(resolution)
     path = Path(arg)
     if path.suffix.lower() in CURVE_SUFFIXES:
         if not path.exists():
@@ -119,10 +121,10 @@ def open_source(arg: str, resolution: str | None = None, domain: str | None = No
     if not path.suffix and arg in _glued_names():
         from ..manifolds.catalog import glued_domain
 
-        return Source(glued_domain(arg, resolution))
+        return Source(glued_domain(arg, resolution.glued))
     if path.exists():
-        if resolution is not None:
-            raise UsageError(f"{arg!r} is a mesh already: the resolution {resolution!r} "
+        if resolution.given:
+            raise UsageError(f"{arg!r} is a mesh already: the resolution {resolution.wire()!r} "
                              "applies to presets, glued names, surface and curve files")
         return open_mesh(path)
     if path.suffix:
@@ -131,14 +133,13 @@ def open_source(arg: str, resolution: str | None = None, domain: str | None = No
                      f"{', '.join(known_names())}")
 
 
-def open_surface(path: Path, resolution: str | None = None, domain: str = "solid",
+def open_surface(path: Path, resolution: Resolution = UNSET, domain: str = "solid",
                  margin: float | None = None, mesher: str | None = None) -> Source:
     """The domain of a surface file (see :func:`open_source`)."""
     from ..mesh.surface_files import read_surface_file
-    from ..meshing.user_surfaces import DOMAINS as SURFACE_DOMAINS
     from ..meshing.user_surfaces import surface_domain
 
-    if domain not in SURFACE_DOMAINS:
+    if domain not in DOMAINS:
         raise UsageError(f"unknown --domain {domain!r}: choose one of {', '.join(DOMAINS)}")
     V, F = read_surface_file(path)
     return Source(surface_domain(V, F, domain, resolution=resolution, name=path.stem,
@@ -150,7 +151,7 @@ def open_surface(path: Path, resolution: str | None = None, domain: str = "solid
 CURVE_TUBE_FRACTION = 0.03
 
 
-def open_curves(path: Path, resolution: str | None = None, domain: str = "box",
+def open_curves(path: Path, resolution: Resolution = UNSET, domain: str = "box",
                 margin: float | None = None, mesher: str | None = None,
                 tube_radius: float | None = None, size_field: tuple | None = None) -> Source:
     """The complement of a knot or link read from a polyline file (see :func:`open_source`);
@@ -176,31 +177,16 @@ def open_curves(path: Path, resolution: str | None = None, domain: str = "box",
                                   resolution=resolution, mesher=mesher or "auto", **kw))
 
 
-def source_from_spec(spec: dict) -> Source:
-    """The Blender job's source: ``{"kind": "preset", "name"}``, ``{"kind": "surface", "path"
-    (an .npz with vertices, triangles), "name"}`` with ``spec["domain"]`` solid | box | ball,
+def source_from_spec(spec: dict, resolution: Resolution = UNSET) -> Source:
+    """The Blender job's source at ``resolution`` (the spec's, parsed by the job):
+    ``{"kind": "preset", "name"}``, ``{"kind": "surface", "path" (an .npz with vertices,
+    triangles), "name"}`` with ``spec["domain"]`` solid | box | ball,
     ``{"kind": "curves", "path", "name", "names", "tube_radius"}`` (a knot or link: box |
-    ball) or ``{"kind": "mesh", "path"}``; ``spec["resolution"]``: a level name, an edge-length dict
-    or None (the preset's own); ``"adaptive"`` (presets of knot and link complements, surfaces)
-    meshes, solves ``spec["holonomy"]`` and remeshes near its zero surface (:mod:`.adaptive`)."""
+    ball) or ``{"kind": "mesh", "path"}``. Adaptive refinement is no resolution:
+    :func:`.adaptive.adaptive_from_spec` runs it over these sources."""
 
     source = spec.get("source") or {}
     kind = source.get("kind")
-    resolution = spec.get("resolution")
-    if resolution == "adaptive":  # the mesh follows the class's zero surface (.adaptive)
-        from .adaptive import adaptive_source
-
-        common = (spec.get("holonomy"), None, spec.get("order"), spec.get("k"),
-                  spec.get("eigen"))
-        crossings = spec.get("crossings") or "resolve"
-        if kind == "preset":
-            return adaptive_source(str(source.get("name")), *common, crossings=crossings)
-        if kind == "surface":
-            return adaptive_source(str(source.get("name") or "surface"), *common,
-                                   mesher=spec.get("mesher"), domain=_spec_domain(spec),
-                                   crossings=crossings, surface=_spec_surface(source))
-        raise UsageError("Adaptive resolution remeshes a knot or link preset or a surface: "
-                         "choose another resolution for a curve or a mesh file.")
     if kind == "preset":
         from .presets import PresetError, build_preset_domain, load_preset
 
@@ -212,8 +198,8 @@ def source_from_spec(spec: dict) -> Source:
     if kind == "surface":
         from ..meshing.user_surfaces import surface_domain
 
-        v, f = _spec_surface(source)
-        return Source(surface_domain(v, f, _spec_domain(spec), resolution=resolution,
+        v, f = spec_surface(source)
+        return Source(surface_domain(v, f, spec_domain(spec), resolution=resolution,
                                      name=str(source.get("name") or "surface"),
                                      mesher=spec.get("mesher") or "auto"))
     if kind == "curves":
@@ -224,7 +210,7 @@ def source_from_spec(spec: dict) -> Source:
                      "file.")
 
 
-def _spec_surface(source: dict):
+def spec_surface(source: dict):
     """(V, F) of a job's surface: an .npz with ``vertices`` and ``triangles``."""
     import numpy as np
 
@@ -233,14 +219,14 @@ def _spec_surface(source: dict):
                 np.asarray(data["triangles"], dtype=np.int64))
 
 
-def _spec_domain(spec: dict) -> str:
+def spec_domain(spec: dict) -> str:
     which = spec.get("domain", "box")
     if which not in DOMAINS:
         raise UsageError(f"Unknown domain {which!r}: choose one of {', '.join(DOMAINS)}.")
     return which
 
 
-def _curves_from_spec(spec: dict, source: dict, resolution) -> Source:
+def _curves_from_spec(spec: dict, source: dict, resolution: Resolution) -> Source:
     """The complement of a knot or link in a box or a ball from a Blender curve object:
     ``source["path"]`` an .npz with ``points`` (all components' points, in order) and
     ``counts`` (points per component), ``tube_radius``, ``names`` (one per component)."""

@@ -42,6 +42,14 @@ from . import knots as kn
 from .cache import _cache_key, _cached_mesh, cache_dir, replace_failed_entry
 from .containers import BALL_SUBDIVISIONS, container_ball, container_box, icosphere_inradius
 from .isolated import ENV_LIMIT
+from .resolution import (  # noqa: F401  (RESOLUTIONS, gmsh_size: the add-on and benchmarks)
+    CALL_KEYS,
+    MESH_KEYS,
+    RESOLUTIONS,
+    UNSET,
+    Resolution,
+    gmsh_size,
+)
 from .surfaces import (
     _check_input_surface,
     box_surface,
@@ -50,11 +58,10 @@ from .surfaces import (
     surface_components,
 )
 
+#: the keyword arguments of the meshing functions that go to the mesher's parameters
+PARAM_KEYS = MESH_KEYS + CALL_KEYS
+
 MESHERS = ("auto", "gmsh", "tetwild")
-#: gmsh target edge length = GMSH_SIZE_RATIO × edge_length_fac × bounding-box diagonal (or ×
-#: edge_length_abs): chosen so tet counts are comparable to fTetWild's at each level
-#: (benchmarks/bench_meshing.py --compare)
-GMSH_SIZE_RATIO = 1.0
 #: gmsh tubes: ring spacing along the curve = this × the circumferential edge 2πr/segments
 GMSH_RING_RATIO = 1.5
 #: gmsh tubes: the ring edge 2πr/m is kept at least this × the level's edge length h (fewer
@@ -79,41 +86,6 @@ def user_gmsh_options(optimize: str | None = None) -> dict:
     given (the sliver gate of :mod:`.user_surfaces` asks for Netgen's)."""
     return USER_GMSH_OPTIONS if optimize is None else {**USER_GMSH_OPTIONS, "optimize": optimize}
 
-#: named mesh resolutions: fTetWild parameters (chosen by benchmarks/bench_meshing.py)
-RESOLUTIONS: dict[str, dict] = {
-    # measured on the trefoil complement (benchmarks/bench_meshing.py, 2 threads, shared box):
-    # 2 optimization passes leave slivers (min dihedral 0.1°), 5 passes at stop energy 20 give
-    # min dihedral ~17° at fac 0.05 (23k tets, 11 s); optimize=False leaves flat tets.
-    "coarse": {"edge_length_fac": 0.08, "optimize": True, "num_opt_iter": 3},
-    "preview": {"edge_length_fac": 0.05, "optimize": True, "num_opt_iter": 5,
-                "stop_energy": 20.0},
-    "default": {"edge_length_fac": 0.035, "optimize": True, "num_opt_iter": 20,
-                "stop_energy": 10.0},
-    "fine": {"edge_length_fac": 0.025, "optimize": True, "num_opt_iter": 20,
-             "stop_energy": 10.0},
-}
-_MESH_KEYS = ("edge_length_fac", "edge_length_abs", "optimize", "stop_energy", "num_opt_iter",
-              "epsilon", "simplify", "coarsen")
-
-
-def mesh_params(resolution: str | dict | None = None, **overrides) -> dict:
-    """fTetWild parameters for a named resolution (``RESOLUTIONS``) or an explicit dict."""
-    if resolution is None:
-        resolution = "default"
-    if isinstance(resolution, str):
-        if resolution not in RESOLUTIONS:
-            raise MeshError(f"unknown resolution {resolution!r}; use one of "
-                            f"{', '.join(RESOLUTIONS)}")
-        p = dict(RESOLUTIONS[resolution])
-    else:
-        p = dict(resolution)
-    p.update({k: v for k, v in overrides.items() if v is not None})
-    bad = set(p) - set(_MESH_KEYS) - {"num_threads"}
-    if bad:
-        raise MeshError(f"unknown meshing parameters {sorted(bad)}; known: {list(_MESH_KEYS)}")
-    return p
-
-
 # ---------------------------------------------------------------------- meshers and the cache
 def _tetrahedralize_cached(V, F, params: dict, use_cache: bool, info: dict, validate):
     from .tetwild import tetrahedralize_surface
@@ -121,7 +93,7 @@ def _tetrahedralize_cached(V, F, params: dict, use_cache: bool, info: dict, vali
     key = _cache_key(V, F, params)
     path = cache_dir() / "meshes" / f"{key}.npz"
     info["cache_file"] = str(path)
-    kw = {k: v for k, v in params.items() if k in _MESH_KEYS or k == "num_threads"}
+    kw = {k: v for k, v in params.items() if k in PARAM_KEYS}
     return _cached_mesh(path, use_cache, info, "tetwild_seconds",
                         lambda st: tetrahedralize_surface(V, F, stats=st, **kw), validate)
 
@@ -140,15 +112,6 @@ def resolve_mesher(mesher: str | None, generated: bool) -> str:
 
         load_gmsh()  # raises GmshUnavailable with the reason
     return mesher
-
-
-def gmsh_size(params: dict, points: np.ndarray) -> float:
-    """gmsh target edge length for fTetWild-style ``params``: ``GMSH_SIZE_RATIO`` ×
-    ``edge_length_abs``, or × ``edge_length_fac`` × the bounding-box diagonal of ``points``."""
-    if params.get("edge_length_abs"):
-        return GMSH_SIZE_RATIO * float(params["edge_length_abs"])
-    diag = float(np.linalg.norm(np.ptp(np.asarray(points, float), axis=0)))
-    return GMSH_SIZE_RATIO * float(params.get("edge_length_fac", 0.05)) * diag
 
 
 def _gmsh_cached(outer, holes, size: float, params: dict, use_cache: bool, info: dict,
@@ -305,7 +268,7 @@ def _finish(V, F, n_boundary, expected_volume, params, use_cache, name):
     return mesh, info
 
 
-def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = None,
+def solid_domain(V: np.ndarray, F: np.ndarray, resolution: Resolution = UNSET,
                  use_cache: bool = True, name: str = "solid",
                  loops: Sequence[np.ndarray] = (), component_names: Sequence[str] = (),
                  mesher: str | None = "tetwild", gmsh_optimize: str | None = None,
@@ -323,7 +286,7 @@ def solid_domain(V: np.ndarray, F: np.ndarray, resolution: str | dict | None = N
         vol = -vol
     check_self_intersection(V, F, what)
     nb, _ = surface_components(F, len(V))
-    params = mesh_params(resolution, **overrides)
+    params = resolution.tetwild_params(**overrides)
     mesher = resolve_mesher(mesher, generated=False)
     if mesher == "gmsh":
         if nb != 1:
@@ -377,7 +340,7 @@ def _complement(outer, surfaces, kind, resolution, use_cache, name, overrides, m
     Vi, Fi, vol_in, nb_in = _obstacles(surfaces, name)
     Vo, Fo = outer
     expected = kn.enclosed_volume(Vo, Fo) - vol_in
-    params = mesh_params(resolution, **overrides)
+    params = resolution.tetwild_params(**overrides)
     auto = (mesher or "auto") == "auto"
     mesher = resolve_mesher(mesher, generated=holes_at is not None)
     timed_out = None
@@ -454,14 +417,14 @@ def _complement_gmsh(outer, surfaces, kind, Vi, Fi, nb_in, expected, params, use
 def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                       margin: float = 0.25, margin_abs: float | None = None,
                       box: tuple[Sequence[float], Sequence[float]] | None = None,
-                      resolution: str | dict | None = None, use_cache: bool = True,
+                      resolution: Resolution = UNSET, use_cache: bool = True,
                       name: str = "complement", **kw) -> Domain:
     """Complement of closed surfaces in a box: the given ``box`` = (lo, hi), or the surfaces'
     bounding box grown by ``margin_abs`` or by ``margin`` × its largest side on every side.
     ``mesher``: ``tetwild`` (default), ``gmsh`` or ``auto`` (keyword)."""
     blo, bhi = container_box(surfaces, margin, margin_abs, box)
     kw.setdefault("mesher", "tetwild")
-    overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
+    overrides = {k: kw.pop(k) for k in list(kw) if k in PARAM_KEYS}
     return _complement(box_surface(blo, bhi), surfaces, "box-complement", resolution,
                        use_cache, name, overrides, box=(blo, bhi), **kw)
 
@@ -469,21 +432,21 @@ def complement_in_box(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
 def complement_in_ball(surfaces: Sequence[tuple[np.ndarray, np.ndarray]],
                        radius: float | None = None, center: Sequence[float] | None = None,
                        margin: float = 0.25, subdivisions: int = BALL_SUBDIVISIONS,
-                       resolution: str | dict | None = None, use_cache: bool = True,
+                       resolution: Resolution = UNSET, use_cache: bool = True,
                        name: str = "complement", **kw) -> Domain:
     """Complement of closed surfaces in a ball (an icosphere, ``BALL_SUBDIVISIONS`` levels by
     default): given ``radius``/``center``, or centered on the surfaces' bounding box with radius
     (1 + margin) × the farthest vertex. ``mesher``: ``tetwild`` (default), ``gmsh``, ``auto``."""
     c, radius = container_ball(surfaces, radius, center, margin, subdivisions)
     kw.setdefault("mesher", "tetwild")
-    overrides = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
+    overrides = {k: kw.pop(k) for k in list(kw) if k in PARAM_KEYS}
     return _complement(sphere_surface(c, radius, subdivisions), surfaces, "ball-complement",
                        resolution, use_cache, name, overrides, ball=(c, float(radius)), **kw)
 
 
 def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
                     container: str = "box", names: Sequence[str] | None = None,
-                    resolution: str | dict | None = None, use_cache: bool = True,
+                    resolution: Resolution = UNSET, use_cache: bool = True,
                     name: str = "link", mesher: str | None = "auto", **kw) -> Domain:
     """Complement of the tubes of the given radius around a knot or link, in a box or a ball
     (``container``); ``kw`` go to :func:`complement_in_box` / :func:`complement_in_ball`.
@@ -501,7 +464,7 @@ def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int =
     extra = dict(curves=curves, tube_radius=float(radius), component_names=names,
                  mesher=mesher,
                  holes_at=lambda h: [gmsh_tube(c, radius, segments, h, fine) for c in curves])
-    mesh_kw = {k: kw.pop(k) for k in list(kw) if k in _MESH_KEYS or k == "num_threads"}
+    mesh_kw = {k: kw.pop(k) for k in list(kw) if k in PARAM_KEYS}
     if container == "box":
         box = container_box(tubes, kw.pop("margin", 0.25), kw.pop("margin_abs", None),
                             kw.pop("box", None))
@@ -520,7 +483,7 @@ def link_complement(curves: Sequence[np.ndarray], radius: float, segments: int =
 
 
 def solid_tube(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
-               resolution: str | dict | None = None, use_cache: bool = True,
+               resolution: Resolution = UNSET, use_cache: bool = True,
                name: str = "solid-tube", mesher: str | None = "auto",
                **overrides) -> Domain:
     """The solid tube N_r(K) itself (a solid torus for a knot); its loops are the core
@@ -534,7 +497,7 @@ def solid_tube(curves: Sequence[np.ndarray], radius: float, segments: int = 12,
     if len(curves) == 1 and resolve_mesher(mesher, generated=True) == "gmsh":
         vol = kn.enclosed_volume(V, F)
         check_self_intersection(V, F, f"the tube of {name!r}")
-        params = mesh_params(resolution, **overrides)
+        params = resolution.tetwild_params(**overrides)
         try:
             mesh, info, vol = _finish_gmsh(
                 lambda h: (gmsh_tube(curves[0], radius, segments, h), [],

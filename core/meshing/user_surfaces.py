@@ -32,6 +32,7 @@ from ..progress import warn
 from . import domains as dm
 from .containers import check_margin
 from .repair import flip_flat_triangles
+from .resolution import UNSET, Resolution
 from .surfaces import (
     _check_input_surface,
     check_self_intersection,
@@ -39,6 +40,7 @@ from .surfaces import (
     surface_components,
 )
 
+#: what a surface bounds: the solid inside it, or its complement in a box or a ball
 DOMAINS = ("solid", "box", "ball")
 #: a clean surface whose median edge is shorter than this × the resolution's edge length h is
 #: remeshed by gmsh first (:func:`.gmsh_bridge.remesh_surface`), so that the resolution knob
@@ -86,7 +88,7 @@ def skinny_fraction(V: np.ndarray, F: np.ndarray) -> float:
                          < SKINNY_DEGREES))
 
 
-def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution, name: str,
+def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution: Resolution, name: str,
                  info: dict) -> tuple[np.ndarray, np.ndarray]:
     """(V, F) remeshed at the resolution's gmsh edge length when it is much finer or has
     skinny triangles; the input unchanged when not, or when the remeshed surface fails a
@@ -94,7 +96,7 @@ def maybe_remesh(V: np.ndarray, F: np.ndarray, resolution, name: str,
     from .gmsh_bridge import remesh_surface
     from .knots import enclosed_volume
 
-    size = dm.gmsh_size(dm.mesh_params(resolution), V)
+    size = resolution.gmsh_size(V)
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
     median = float(np.median(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)))
     skinny = skinny_fraction(V, F)
@@ -266,7 +268,7 @@ def _fallback(V, F, which, name, resolution, margin, use_cache, extra,
 
 
 def surface_domain(V: np.ndarray, F: np.ndarray, which: str = "solid", *,
-                   resolution: str | dict | None = None, margin: float = 0.25,
+                   resolution: Resolution = UNSET, margin: float = 0.25,
                    mesher: str | None = "auto", name: str = "surface", use_cache: bool = True,
                    loops: Sequence[np.ndarray] = (), component_names: Sequence[str] = (),
                    remesh: bool = True, remeshed: bool = False,
