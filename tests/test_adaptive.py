@@ -135,11 +135,12 @@ def test_study_summary_and_files(tmp_path):
 
 
 def test_job_spec_adaptive_needs_a_link_preset_and_keys_by_class():
+    from flatbundle.core.app.job import source_of
     from flatbundle.core.app.server import source_key
-    from flatbundle.core.app.sources import UsageError, source_from_spec
+    from flatbundle.core.app.sources import UsageError
 
     with pytest.raises(UsageError, match="knot or link preset"):
-        source_from_spec({"source": {"kind": "mesh", "path": "x.npz"}, "resolution": "adaptive"})
+        source_of({"source": {"kind": "mesh", "path": "x.npz"}, "resolution": "adaptive"})
     spec = {"source": {"kind": "preset", "name": "hopf-link"}, "resolution": "adaptive",
             "holonomy": [1, 0], "order": 1, "k": 4, "eigen": 0}
     assert source_key(spec) != source_key({**spec, "holonomy": [0, 1]})

@@ -149,18 +149,19 @@ def test_adaptive_surface_errors(capsys, tmp_path, monkeypatch):
 def test_job_spec_adaptive_surface(tmp_path):
     """The Blender job's surface (an .npz of the mesh object) meshes adaptively like a file;
     a curve object does not (one-line error)."""
-    from flatbundle.core.app.sources import UsageError, source_from_spec
+    from flatbundle.core.app.job import source_of
+    from flatbundle.core.app.sources import UsageError
     from flatbundle.core.mesh.surface_files import read_surface_file
 
     V, F = read_surface_file(TORUS)
     np.savez(tmp_path / "torus.npz", vertices=V, triangles=F)
     spec = {"source": {"kind": "surface", "path": str(tmp_path / "torus.npz"), "name": "T"},
             "domain": "box", "resolution": "adaptive", "holonomy": [1], "k": 4}
-    src = source_from_spec(spec)
+    src = source_of(spec)
     rows = src.domain.info["adaptive"]["adaptive_rounds"]
     assert src.domain.info["adaptive"]["adaptive_converged"] and len(rows) >= 2
     assert rows[0]["tets"] == open_source(TORUS, "coarse", domain="box").domain.mesh.n_tets
     with pytest.raises(UsageError, match="for a curve or a mesh file"):
-        source_from_spec({**spec, "source": {"kind": "curves", "path": "x.npz"}})
+        source_of({**spec, "source": {"kind": "curves", "path": "x.npz"}})
     with pytest.raises(UsageError, match="not tetwild"):
-        source_from_spec({**spec, "mesher": "tetwild"})
+        source_of({**spec, "mesher": "tetwild"})

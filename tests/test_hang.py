@@ -73,7 +73,7 @@ def test_the_union_seam_is_flipped_before_remeshing_so_it_does_not_hang(monkeypa
     V, F = read_surface_file(S / "genus2-union.obj")
     monkeypatch.setenv(isolated.ENV_LIMIT, "15")
     info: dict = {}
-    maybe_remesh(V, F, "coarse", "union", info)
+    maybe_remesh(V, F, COARSE, "union", info)
     assert info["near_flat_flipped"] > 250 and not info.get("remesh_timed_out")  # 290, 293
 
 

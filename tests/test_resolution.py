@@ -187,7 +187,7 @@ def test_the_job_parses_once_at_its_door(monkeypatch):
     assert got["resolution"] == custom
     # checked at the door by the one parser, built once for the source; none below the job
     assert [c[1:] for c in calls] == [("MeshPlan.parse", "_resolution_ok"),
-                                      ("MeshPlan.parse", "open_pipeline")]
+                                      ("MeshPlan.parse", "source_of")]
 
 
 def test_the_job_refuses_a_bad_resolution_before_any_work():

@@ -178,11 +178,12 @@ def test_a_surface_finer_than_a_third_of_the_edge_is_remeshed_coarser():
     m = float(np.median(np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)))
     assert 0.3 < REMESH_BELOW < 0.4
     info: dict = {}
-    V2, F2 = maybe_remesh(V, F, {"edge_length_abs": m / 0.3}, "sphere", info)
+    V2, F2 = maybe_remesh(V, F, Resolution.parse({"edge_length_abs": m / 0.3}), "sphere",
+                          info)
     assert info["surface_remeshed"] and info["remesh_reason"] == "finer than the resolution"
     assert len(F2) < 0.6 * len(F) and _euler(F2, len(V2)) == 2
     assert abs(abs(enclosed_volume(V2, F2)) / abs(enclosed_volume(V, F)) - 1) < REMESH_VOLUME_RTOL
-    assert maybe_remesh(V, F, {"edge_length_abs": m / 0.4}, "sphere", {})[1] is F
+    assert maybe_remesh(V, F, Resolution.parse({"edge_length_abs": m / 0.4}), "sphere", {})[1] is F
 
 
 @needs_gmsh
@@ -284,12 +285,13 @@ def test_skinny_triangles_are_remeshed_before_gmsh():
     F, _ = flip_flat_triangles(V, F)
     assert skinny_fraction(V, F) > 0.3
     info: dict = {}
-    V2, F2 = maybe_remesh(V, F, "preview", "flat", info)
+    V2, F2 = maybe_remesh(V, F, Resolution("preview"), "flat", info)
     assert info["surface_remeshed"] and info["remesh_reason"].startswith("skinny triangles")
     assert skinny_fraction(V2, F2) < 0.05
     assert abs(enclosed_volume(V2, F2) / enclosed_volume(V, F) - 1) < 0.02
     V, F = read_surface_file(S / "torus.stl")
-    assert skinny_fraction(V, F) == 0 and maybe_remesh(V, F, "preview", "torus", {})[1] is F
+    assert skinny_fraction(V, F) == 0
+    assert maybe_remesh(V, F, Resolution("preview"), "torus", {})[1] is F
 
 
 @needs_gmsh

@@ -208,14 +208,21 @@ def check_spec(spec) -> dict:
     return spec
 
 
+def source_of(spec: dict) -> Source:
+    """The spec's source: its ``"resolution"`` parsed here, once (:class:`.adaptive.MeshPlan`),
+    then meshed once at that resolution (:func:`.sources.source_from_spec`) or refined by the
+    adaptive strategy from it (:func:`.adaptive.adaptive_from_spec`)."""
+    plan = MeshPlan.parse(spec.get("resolution"))
+    if plan.adaptive:
+        return adaptive_from_spec(spec, plan.resolution)
+    return source_from_spec(spec, plan.resolution)
+
+
 def open_pipeline(spec: dict, progress: Progress, cancel: CancelCheck
                   ) -> tuple[Source, Pipeline]:
-    """The spec's source (meshed once at its resolution, or refined by the adaptive strategy:
-    :class:`.adaptive.MeshPlan`, parsed here) and a fresh Pipeline on it."""
+    """The spec's source (:func:`source_of`) and a fresh Pipeline on it."""
     progress("meshing", 0.0)
-    plan = MeshPlan.parse(spec.get("resolution"))
-    src = (adaptive_from_spec(spec, plan.resolution) if plan.adaptive
-           else source_from_spec(spec, plan.resolution))
+    src = source_of(spec)
     progress("topology", 0.0)
     return src, src.pipeline(progress=progress, cancel=cancel)
 
