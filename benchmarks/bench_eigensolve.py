@@ -36,10 +36,11 @@ def pencil(case: str):
     """(A, B, σ, tets) of one case, through the Pipeline as the add-on builds it."""
     from flatbundle.core.app.pipeline import Pipeline
     from flatbundle.core.app.presets import build_preset_domain
+    from flatbundle.core.meshing.resolution import Resolution
 
     name, edge, hol = CASES[case]
     res = {"edge_length_fac": edge, "optimize": True, "num_opt_iter": 20, "stop_energy": 10.0}
-    dom = build_preset_domain(name, resolution=res)
+    dom = build_preset_domain(name, resolution=Resolution.parse(res))
     pl = Pipeline(dom)
     h = pl.resolve(hol)
     prob = pl._problem((h, 1), pl.bundle(h), 1)

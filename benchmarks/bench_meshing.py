@@ -62,7 +62,7 @@ def preset_table(resolutions: list[str], threads: int, names: list[str] | None) 
         for res in resolutions:
             t0 = time.perf_counter()
             try:
-                d = ps.build_preset_domain(p, resolution=res, use_cache=False,
+                d = ps.build_preset_domain(p, resolution=Resolution.parse(res), use_cache=False,
                                            num_threads=threads)
             except Exception as exc:  # report and continue
                 print(f"{p.name:24s} {res:8s} failed after {time.perf_counter() - t0:.1f}s: "
@@ -88,7 +88,7 @@ def compare_table(resolutions: list[str], threads: int, names: list[str] | None,
         for res in resolutions:
             for mesher in ("gmsh", "tetwild"):
                 try:
-                    d = ps.build_preset_domain(p, resolution=res, use_cache=False,
+                    d = ps.build_preset_domain(p, resolution=Resolution.parse(res), use_cache=False,
                                                num_threads=threads, mesher=mesher)
                 except Exception as exc:  # report and continue
                     print(f"{name:20s} {res:8s} {mesher:8s} failed: {exc}", flush=True)
@@ -260,8 +260,8 @@ def main() -> None:
         if lvl is not None:
             label = lvl
             t0 = time.perf_counter()
-            d = ps.build_preset_domain(p, resolution=lvl, use_cache=False, num_threads=a.threads,
-                                       mesher="tetwild")
+            d = ps.build_preset_domain(p, resolution=Resolution.parse(lvl), use_cache=False,
+                                       num_threads=a.threads, mesher="tetwild")
         else:
             fac, it, se = g
             label = f"fac={fac} iter={it} E={se:g}"

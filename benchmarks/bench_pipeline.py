@@ -44,9 +44,10 @@ def _ring(n: int):
 
 def _trefoil(edge: float):
     from flatbundle.core.app.presets import build_preset_domain
+    from flatbundle.core.meshing.resolution import Resolution
 
     res = {"edge_length_fac": edge, "optimize": True, "num_opt_iter": 20, "stop_energy": 10.0}
-    return build_preset_domain("trefoil", resolution=res).mesh
+    return build_preset_domain("trefoil", resolution=Resolution.parse(res)).mesh
 
 
 def _loads(mesh) -> dict:

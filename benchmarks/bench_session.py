@@ -53,11 +53,12 @@ def main() -> None:
     args = ap.parse_args()
 
     from flatbundle.core.app.presets import build_preset_domain
+    from flatbundle.core.meshing.resolution import Resolution
 
     sources = {"trefoil": _resolution(args.trefoil_edge), "hopf-link": _resolution(args.hopf_edge)}
     for name, res in sources.items():  # mesh once (or load the cached mesh) before timing
         t0 = time.perf_counter()
-        mesh = build_preset_domain(name, resolution=res).mesh
+        mesh = build_preset_domain(name, resolution=Resolution.parse(res)).mesh
         print(f"{name}: {mesh.n_tets} tets, {mesh.n_vertices} vertices "
               f"(mesh ready in {time.perf_counter() - t0:.1f} s)")
 

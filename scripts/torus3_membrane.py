@@ -28,6 +28,7 @@ from flatbundle.core.app.plots import write_png
 from flatbundle.core.app.presets import build_preset_domain, load_preset
 from flatbundle.core.manifolds.platycosms import unroll_periodic
 from flatbundle.core.mesh.trisurf import vertex_normals
+from flatbundle.core.meshing.resolution import Resolution
 from flatbundle.core.stages.curvature import surface_curvature
 from flatbundle.core.stages.zeroset import TOPOLOGY_KEYS
 
@@ -123,7 +124,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("torus3_membrane"))
     args = ap.parse_args()
     preset = load_preset(args.preset)
-    domain = build_preset_domain(preset, resolution=args.resolution)
+    domain = build_preset_domain(preset, resolution=Resolution.parse(args.resolution))
     pipe = Pipeline(domain)
     names = args.flip.split(",") if args.flip else list(preset.flip)
     res = pipe.run(flip=names, order=args.order, k=2, eigen=0)

@@ -21,6 +21,7 @@ from flatbundle.core.manifolds.platycosms import platycosm
 from flatbundle.core.mesh.quality import mesh_quality
 from flatbundle.core.mesh.structured import torus3_mesh
 from flatbundle.core.mesh.tetmesh import MeshError
+from flatbundle.core.meshing.resolution import Resolution
 from flatbundle.core.stages import fem
 
 SMALL = {"torus3": 3, "halfturn": 3, "quarterturn": 3, "hantzsche-wendt": 6,
@@ -323,7 +324,7 @@ def test_torus3_axis_loops_name_the_eight_classes():
     from flatbundle.core.app.presets import build_preset_domain
     from flatbundle.core.stages.naming import as_loop, loop_holonomies
 
-    d = build_preset_domain("torus3", resolution="coarse")
+    d = build_preset_domain("torus3", resolution=Resolution("coarse"))
     assert d.kind == "glued" and d.component_names == ["x", "y", "z"]
     assert np.allclose(np.asarray(d.box), [[0, 0, 0], [1, 1, 1]])
     assert [as_loop(lp)[1] for lp in d.loops] == [False] * 3
@@ -347,7 +348,7 @@ def test_run_torus3_unknot_smooth_flat_membrane(tmp_path):
 
     if not gmsh_available():
         pytest.skip("gmsh is not available")
-    r = run_source("torus3-unknot-smooth", tmp_path, resolution="coarse")
+    r = run_source("torus3-unknot-smooth", tmp_path, resolution=Resolution("coarse"))
     assert r["info"]["h1"] == {"rank": 4, "torsion": []}
     assert r["generators"] == ["flip around x", "flip around y", "flip around z", "flip around K"]
     assert r["class"] == "flip around K"
@@ -383,7 +384,7 @@ def test_seifert_weber_minus_unknot():
     from flatbundle.core.app.presets import build_preset_domain
     from flatbundle.core.stages.naming import loop_holonomies
 
-    d = build_preset_domain("seifert-weber-unknot", resolution="coarse")
+    d = build_preset_domain("seifert-weber-unknot", resolution=Resolution("coarse"))
     m = d.mesh
     assert m.glued and not m.closed and m.n_boundary_components == 1 and m.n_components == 1
     pipe = Pipeline(m)

@@ -39,7 +39,7 @@ def _exact_box_minus_tubes(d: Domain) -> float:
 
 @pytest.fixture(scope="module")
 def trefoil(cache):
-    return ps.build_preset_domain("trefoil", resolution="coarse")
+    return ps.build_preset_domain("trefoil", resolution=COARSE)
 
 
 def test_trefoil_complement_via_gmsh(trefoil):
@@ -105,7 +105,7 @@ def test_hopf_link_in_ball_via_gmsh(cache):
     from flatbundle.core.app.pipeline import Pipeline
     from flatbundle.core.stages.naming import class_name, holonomy_for_flips, loop_holonomies
 
-    d = ps.build_preset_domain("hopf-link", resolution="coarse")
+    d = ps.build_preset_domain("hopf-link", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.kind == "ball-complement"
     assert d.mesh.n_boundary_components == 3
     pipe = Pipeline(d.mesh)
@@ -132,7 +132,7 @@ def test_hopf_link_in_ball_via_gmsh(cache):
 def test_trefoil_zero_surfaces_via_gmsh(cache, trefoil, name, chi, orientable):
     from flatbundle.core.app.pipeline import Pipeline
 
-    d = trefoil if name == "trefoil" else ps.build_preset_domain(name, resolution="coarse")
+    d = trefoil if name == "trefoil" else ps.build_preset_domain(name, resolution=COARSE)
     assert d.info["mesher"] == "gmsh"
     topo = Pipeline(d.mesh).run([1], order=1, k=2).surface.topology()
     assert topo["boundary_loops"] == 1 and topo["components"] == 1
@@ -143,7 +143,7 @@ def test_trefoil_zero_surfaces_via_gmsh(cache, trefoil, name, chi, orientable):
 def test_solid_tube_via_gmsh(cache):
     from flatbundle.core.stages.homology import compute_topology
 
-    d = ps.build_preset_domain("solid-torus", resolution="coarse")
+    d = ps.build_preset_domain("solid-torus", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 1
     exact = kn.tube_volume_exact(d.curves, d.tube_radius, 16)
     assert abs(d.mesh.euclidean_volumes.sum() - exact) / exact < 0.01

@@ -86,16 +86,16 @@ def test_what_each_mesher_reads():
 def test_custom_sizes_on_a_glued_manifold_are_refused_not_replaced():
     """Before: a preset of a glued manifold silently took its own level for a custom dict."""
     with pytest.raises(ResolutionError, match="do not apply to a glued manifold") as err:
-        build_preset_domain("torus3", resolution=CUSTOM)
+        build_preset_domain("torus3", resolution=Resolution.parse(CUSTOM))
     assert err.value.field == "resolution" and err.value.value == CUSTOM
     with pytest.raises(ResolutionError, match="do not apply to a glued manifold"):
         open_source("halfturn", CUSTOM)
-    assert build_preset_domain("torus3", resolution=3).mesh.n_tets == 6 * 27
+    assert build_preset_domain("torus3", resolution=Resolution.parse(3)).mesh.n_tets == 6 * 27
 
 
 def test_a_glued_count_on_a_generated_domain_is_refused():
     with pytest.raises(ResolutionError, match="does not apply"):
-        build_preset_domain("trefoil", resolution=6)
+        build_preset_domain("trefoil", resolution=Resolution.parse(6))
 
 
 def test_the_job_refuses_custom_sizes_for_a_glued_preset():

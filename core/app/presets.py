@@ -39,7 +39,6 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -48,7 +47,7 @@ from ..mesh.tetmesh import MeshError
 from ..mesh.trisurf import vertex_normals
 from ..meshing import domains as dm
 from ..meshing import knots as kn
-from ..meshing.resolution import Resolution
+from ..meshing.resolution import UNSET, Resolution
 from ..meshing.surfaces import voxel_surface
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "presets"
@@ -208,19 +207,19 @@ def noisy_solid_tube(curves: list[np.ndarray], radius: float, segments: int, noi
     return Domain(**{**d.__dict__, "curves": curves, "tube_radius": float(radius)})
 
 
-def build_preset_domain(preset: Preset | str, resolution: Any = None, use_cache: bool = True,
-                        num_threads: int | None = None, mesher: str | None = None,
-                        size_field: tuple | None = None) -> Domain:
-    """Mesh a preset's domain (cached): ``resolution`` (a :class:`Resolution`, or what
-    :meth:`Resolution.parse` takes) overrides the preset's level, ``mesher`` the preset's
-    mesher (``auto``: gmsh for link complements and solid tubes when it loads, fTetWild
-    otherwise and for the voxel solids); the meshers get the preset's ``[mesh] scale`` on it.
+def build_preset_domain(preset: Preset | str, resolution: Resolution = UNSET,
+                        use_cache: bool = True, num_threads: int | None = None,
+                        mesher: str | None = None, size_field: tuple | None = None) -> Domain:
+    """Mesh a preset's domain (cached): ``resolution``, when given, overrides the preset's
+    level, ``mesher`` the preset's mesher (``auto``: gmsh for link complements and solid tubes
+    when it loads, fTetWild otherwise and for the voxel solids); the meshers get the preset's
+    ``[mesh] scale`` on it.
     ``size_field`` (points, tets, sizes): a background size field for gmsh (link complements
     only, :mod:`.adaptive`)."""
     if isinstance(preset, str):
         preset = load_preset(preset)
     d = preset.domain
-    res = Resolution.parse(resolution).over(preset.resolution)
+    res = resolution.over(preset.resolution)
     kind = d.get("type")
     if kind == "glued" and size_field is None:
         return _glued_preset(preset, res)

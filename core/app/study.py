@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from ..meshing.resolution import Resolution
 from .adaptive import TOPOLOGY_KEYS, adaptive_source
 from .pipeline import flipped_loops
 
@@ -123,7 +124,7 @@ def study_rows(presets: Sequence[str] = STUDY_PRESETS, levels: Sequence[str] = (
         k = max(preset.k, eigen + 1)
         basis = None
         for level in levels:
-            src = Source(build_preset_domain(preset, resolution=level), preset)
+            src = Source(build_preset_domain(preset, resolution=Resolution.parse(level)), preset)
             pipe = src.pipeline()
             basis = pipe.basis
             for order in orders:
@@ -142,7 +143,7 @@ def study_rows(presets: Sequence[str] = STUDY_PRESETS, levels: Sequence[str] = (
         if not adaptive:
             continue
         if basis is None:
-            basis = Source(build_preset_domain(preset, resolution="coarse"),
+            basis = Source(build_preset_domain(preset, resolution=Resolution("coarse")),
                            preset).pipeline().basis
         for order in orders:
             for h in all_classes(basis.n):

@@ -152,7 +152,7 @@ class Resolution:
 
     def over(self, level: str) -> Resolution:
         """This resolution, or the source's own ``level`` where none was given."""
-        return self if self.given else Resolution.parse(level)
+        return self if self.given else Resolution(level=level)
 
     def scaled(self, factor: float) -> Resolution:
         """The same with fTetWild's relative edge length ``edge_length_fac`` × ``factor`` (a
