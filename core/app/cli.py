@@ -351,8 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "name")
         sp.add_argument("--resolution", default=MeshPlan(), type=_plan,
                         help="mesh resolution for presets and surface files (coarse, preview, "
-                             "default, fine; adaptive: refined near the zero surface by gmsh, for "
-                             "link presets, curve files and surface files)")
+                             "default, fine; a number: a glued manifold's cells or subdivision; "
+                             "adaptive: refined near the zero surface by gmsh, for link presets, "
+                             "curve files and surface files)")
         sp.add_argument("--domain", default=None, choices=DOMAINS,
                         help="surface files: the solid it bounds (default), or its complement "
                              "in a box or a ball; curve files: box (default) or ball")
