@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from flatbundle.core.app import adaptive, job
-from flatbundle.core.app.adaptive import ADAPTIVE_START, MeshPlan
 from flatbundle.core.app.cli import main
+from flatbundle.core.app.meshplan import ADAPTIVE_START, MeshPlan
 from flatbundle.core.app.presets import build_preset_domain
 from flatbundle.core.app.sources import open_source
 from flatbundle.core.meshing import user_surfaces

@@ -35,9 +35,8 @@ are ``Domain.info["adaptive"]`` = {"adaptive_rounds": [...], "adaptive_converged
 "adaptive_note" when the rounds did not settle}, keys of the JSON reports of ``surface`` and
 ``run``.
 
-Adaptive refinement is a strategy, not a resolution: the user spells it ``adaptive`` where a
-resolution goes (``--resolution``, the job's ``"resolution"``), and :meth:`MeshPlan.parse` turns
-that spelling, once at the edge, into the strategy and its base :class:`Resolution`.
+Adaptive refinement is a strategy, not a resolution: it meshes a source round after round from a
+base :class:`Resolution` (``ADAPTIVE_START``), chosen at the edge (:class:`.meshplan.MeshPlan`).
 """
 
 from __future__ import annotations
@@ -52,15 +51,12 @@ import numpy as np
 
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
-from ..meshing.resolution import UNSET, Resolution
+from ..meshing.resolution import Resolution
 from ..stages.zeroset import TOPOLOGY_KEYS
+from .meshplan import ADAPTIVE_START
 from .pipeline import Pipeline, check_crossings
 from .sources import Source, UsageError
 
-#: the user's spelling of the adaptive strategy, where a resolution goes
-ADAPTIVE = "adaptive"
-#: the first round's uniform level
-ADAPTIVE_START = Resolution(level="coarse")
 #: at most this many rounds (solves)
 MAX_ROUNDS = 4
 #: the near-surface size shrinks by this factor per round
@@ -72,29 +68,6 @@ AREA_RTOL = 0.03
 #: crossed tets where |∇f| is below this × its median are counted as near a saddle of f
 CRITICAL_RATIO = 0.3
 #: the surface invariants that must agree between two successive rounds
-
-
-@dataclass(frozen=True)
-class MeshPlan:
-    """How a source is meshed: ``strategy`` ``uniform`` (once, at ``resolution``) or
-    ``adaptive`` (from ``resolution``, remeshed near the zero surface round after round)."""
-
-    resolution: Resolution = UNSET
-    strategy: str = "uniform"
-
-    @classmethod
-    def parse(cls, value: Any) -> MeshPlan:
-        """The edge's one parse: ``"adaptive"`` → the adaptive strategy from
-        ``ADAPTIVE_START``; a MeshPlan as is; anything else through :meth:`Resolution.parse`."""
-        if isinstance(value, MeshPlan):
-            return value
-        if isinstance(value, str) and value == ADAPTIVE:
-            return cls(ADAPTIVE_START, ADAPTIVE)
-        return cls(Resolution.parse(value))
-
-    @property
-    def adaptive(self) -> bool:
-        return self.strategy == ADAPTIVE
 
 
 @dataclass(frozen=True)
@@ -248,7 +221,8 @@ def _surface_remesher(V: np.ndarray, F: np.ndarray, name: str, which: str,
     The first call checks the surface and remeshes it when it is much finer than the level
     (:func:`..meshing.user_surfaces.maybe_remesh`); every later call meshes that same surface
     (``domain.surfaces[0]``), so that the rounds differ only by the size field."""
-    from ..meshing.user_surfaces import DOMAINS, surface_domain
+    from ..meshing import DOMAINS
+    from ..meshing.user_surfaces import surface_domain
 
     if which not in DOMAINS:
         raise UsageError(f"unknown --domain {which!r}: choose one of {', '.join(DOMAINS)}")

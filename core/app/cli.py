@@ -17,10 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from ..mesh.tetmesh import MeshError
+from ..meshing import DOMAINS
 from ..meshing.resolution import ResolutionError
-from ..meshing.user_surfaces import DOMAINS
 from ..progress import Cancelled
-from .adaptive import MeshPlan
+from .meshplan import MeshPlan
 from .mpi_ranks import error_line, on_ranks
 from .report import emit, spectrum_report, topology_summary
 from .sources import UsageError, open_source
@@ -103,7 +103,7 @@ def _finite(text: str) -> float:
 
 def _plan(text: str) -> MeshPlan:
     """argparse type of ``--resolution``: the one parse of the user's resolution (a level, a
-    glued count or ``adaptive``) into a :class:`.adaptive.MeshPlan`."""
+    glued count or ``adaptive``) into a :class:`.meshplan.MeshPlan`."""
     try:
         return MeshPlan.parse(text)
     except ResolutionError as exc:

@@ -52,12 +52,12 @@ from pathlib import Path
 import numpy as np
 
 from ..mesh.tetmesh import MeshError
+from ..meshing import DOMAINS
 from ..meshing.resolution import ResolutionError
-from ..meshing.user_surfaces import DOMAINS
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.curvature import surface_curvature
 from ..stages.surftopo import mismatched_edges
-from .adaptive import MeshPlan, adaptive_from_spec
+from .meshplan import MeshPlan
 from .pipeline import CROSSINGS, Pipeline
 from .report import atomic_path, dumps, jsonable, spectrum_report, topology_summary
 from .sources import Source, UsageError, source_from_spec
@@ -136,7 +136,7 @@ def _optional(test: Callable[[object], bool]) -> Callable[[object], bool]:
 
 
 def _resolution_ok(x) -> bool:
-    """The rule of :meth:`.adaptive.MeshPlan.parse` (the one parser; :func:`open_pipeline`
+    """The rule of :meth:`.meshplan.MeshPlan.parse` (the one parser; :func:`open_pipeline`
     builds the value)."""
     try:
         MeshPlan.parse(x)
@@ -209,11 +209,13 @@ def check_spec(spec) -> dict:
 
 
 def source_of(spec: dict) -> Source:
-    """The spec's source: its ``"resolution"`` parsed here, once (:class:`.adaptive.MeshPlan`),
+    """The spec's source: its ``"resolution"`` parsed here, once (:class:`.meshplan.MeshPlan`),
     then meshed once at that resolution (:func:`.sources.source_from_spec`) or refined by the
     adaptive strategy from it (:func:`.adaptive.adaptive_from_spec`)."""
     plan = MeshPlan.parse(spec.get("resolution"))
     if plan.adaptive:
+        from .adaptive import adaptive_from_spec
+
         return adaptive_from_spec(spec, plan.resolution)
     return source_from_spec(spec, plan.resolution)
 

@@ -31,11 +31,12 @@ def run_source(name: str, out: Path, resolution: Any = None, order: int | None =
                mesher: str | None = None, tube_radius: float | None = None,
                write: bool = True, crossings: str = "resolve") -> dict:
     """Run ``name`` end to end and write its outputs into ``out``; returns the report.
-    ``resolution``: a :class:`.adaptive.MeshPlan`, or what its ``parse`` takes (a level, a
+    ``resolution``: a :class:`.meshplan.MeshPlan`, or what its ``parse`` takes (a level, a
     glued count, ``"adaptive"``). ``write=False``: compute only (a non-root MPI rank of
     ``--solver slepc``)."""
     from ..mesh.surface_io import write_surface
-    from .adaptive import MeshPlan, adaptive_source
+    from .adaptive import adaptive_source
+    from .meshplan import MeshPlan
     from .sources import open_source
 
     t0 = time.perf_counter()

@@ -13,8 +13,8 @@ from typing import Any
 
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
+from ..meshing import DOMAINS
 from ..meshing.resolution import UNSET, Resolution
-from ..meshing.user_surfaces import DOMAINS
 from .pipeline import Pipeline
 
 

@@ -29,6 +29,7 @@ from ..mesh.domain import Domain
 from ..mesh.errors import MesherTimeout, count_of
 from ..mesh.tetmesh import MeshError
 from ..progress import warn
+from . import DOMAINS
 from . import domains as dm
 from .containers import check_margin
 from .repair import flip_flat_triangles
@@ -40,8 +41,6 @@ from .surfaces import (
     surface_components,
 )
 
-#: what a surface bounds: the solid inside it, or its complement in a box or a ball
-DOMAINS = ("solid", "box", "ball")
 #: a clean surface whose median edge is shorter than this × the resolution's edge length h is
 #: remeshed by gmsh first (:func:`.gmsh_bridge.remesh_surface`), so that the resolution knob
 #: means the same for a 1k- and a 100k-triangle model; coarser surfaces are subdivided. gmsh's
