@@ -31,6 +31,7 @@ from flatbundle.core.app import presets as ps
 from flatbundle.core.mesh.quality import mesh_quality
 from flatbundle.core.meshing import domains as dm
 from flatbundle.core.meshing import knots as kn
+from flatbundle.core.meshing.resolution import Resolution
 
 GRID = [  # (edge_length_fac, num_opt_iter, stop_energy)
     (0.05, 2, 10.0), (0.05, 5, 20.0), (0.05, 20, 10.0), (0.05, 80, 10.0),
@@ -61,7 +62,7 @@ def preset_table(resolutions: list[str], threads: int, names: list[str] | None) 
         for res in resolutions:
             t0 = time.perf_counter()
             try:
-                d = ps.build_preset_domain(p, resolution=res, use_cache=False,
+                d = ps.build_preset_domain(p, resolution=Resolution.parse(res), use_cache=False,
                                            num_threads=threads)
             except Exception as exc:  # report and continue
                 print(f"{p.name:24s} {res:8s} failed after {time.perf_counter() - t0:.1f}s: "
@@ -87,7 +88,7 @@ def compare_table(resolutions: list[str], threads: int, names: list[str] | None,
         for res in resolutions:
             for mesher in ("gmsh", "tetwild"):
                 try:
-                    d = ps.build_preset_domain(p, resolution=res, use_cache=False,
+                    d = ps.build_preset_domain(p, resolution=Resolution.parse(res), use_cache=False,
                                                num_threads=threads, mesher=mesher)
                 except Exception as exc:  # report and continue
                     print(f"{name:20s} {res:8s} {mesher:8s} failed: {exc}", flush=True)
@@ -142,7 +143,7 @@ def _tetgen(V, F, res: str):
     from flatbundle.core.meshing.surfaces import check_input_surface
 
     vol = check_input_surface(V, F, "surface")
-    h = dm.gmsh_size(dm.mesh_params(res), V)
+    h = Resolution.parse(res).gmsh_size(V)
     pts, tets = tetgen.TetGen(V, F if vol > 0 else F[:, [0, 2, 1]]).tetrahedralize(
         switches=f"pq1.5/10Ya{h ** 3 / 6 * 2 ** 0.5:.6g}Q")[:2]
     mesh = dm.validate_domain_mesh(pts, tets, 1, abs(vol))
@@ -191,8 +192,8 @@ def surface_table(resolutions: list[str], threads: int,
                         if d is None:
                             continue
                     else:
-                        d = surface_domain(V, F, domain, resolution=res, mesher=mesher,
-                                           use_cache=False, name=label, loops=loops,
+                        d = surface_domain(V, F, domain, resolution=Resolution.parse(res),
+                                           mesher=mesher, use_cache=False, name=label, loops=loops,
                                            component_names="ABCD"[:len(loops)])
                 except Exception as exc:  # report and continue
                     print(f"{label:14s} {res:8s} {mesher:8s} failed: {exc}", flush=True)
@@ -259,8 +260,8 @@ def main() -> None:
         if lvl is not None:
             label = lvl
             t0 = time.perf_counter()
-            d = ps.build_preset_domain(p, resolution=lvl, use_cache=False, num_threads=a.threads,
-                                       mesher="tetwild")
+            d = ps.build_preset_domain(p, resolution=Resolution.parse(lvl), use_cache=False,
+                                       num_threads=a.threads, mesher="tetwild")
         else:
             fac, it, se = g
             label = f"fac={fac} iter={it} E={se:g}"
@@ -271,7 +272,8 @@ def main() -> None:
                 d = dm.link_complement(ps.preset_curves(p.domain), p.domain["tube_radius"],
                                        p.domain.get("segments", 12),
                                        container=p.domain.get("container", "box"),
-                                       resolution=params, use_cache=False, mesher="tetwild",
+                                       resolution=Resolution.parse(params), use_cache=False,
+                                       mesher="tetwild",
                                        **{k: p.domain[k] for k in ("margin", "margin_abs")
                                           if k in p.domain})
             except Exception as exc:  # report and continue the grid

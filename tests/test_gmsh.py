@@ -13,7 +13,10 @@ from flatbundle.core.meshing import domains as dm
 from flatbundle.core.meshing import knots as kn
 from flatbundle.core.meshing.cache import mesh_cache_key
 from flatbundle.core.meshing.gmsh_bridge import gmsh_available, gmsh_unavailable_reason
+from flatbundle.core.meshing.resolution import Resolution
 from flatbundle.core.meshing.surfaces import box_surface
+
+COARSE = Resolution("coarse")
 
 pytestmark = pytest.mark.skipif(not gmsh_available(), reason=str(gmsh_unavailable_reason()))
 
@@ -36,7 +39,7 @@ def _exact_box_minus_tubes(d: Domain) -> float:
 
 @pytest.fixture(scope="module")
 def trefoil(cache):
-    return ps.build_preset_domain("trefoil", resolution="coarse")
+    return ps.build_preset_domain("trefoil", resolution=COARSE)
 
 
 def test_trefoil_complement_via_gmsh(trefoil):
@@ -83,26 +86,26 @@ def test_tube_sampling_follows_the_level_edge_length():
 def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):
     monkeypatch.setenv("FLATBUNDLE_CACHE", str(tmp_path))
     cs = cv.unknot(1.0, 96)
-    a = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse", use_cache=False)
-    b = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
+    a = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE, use_cache=False)
+    b = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE)
     assert a.info["mesher"] == b.info["mesher"] == "gmsh" and b.info["cached"] is False
     np.testing.assert_array_equal(a.mesh.points, b.mesh.points)
     np.testing.assert_array_equal(a.mesh.tets, b.mesh.tets)
-    c = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution="coarse")
+    c = dm.link_complement(cs, 0.3, 10, margin_abs=0.6, resolution=COARSE)
     assert c.info["cached"] is True
     np.testing.assert_array_equal(c.mesh.tets, a.mesh.tets)
     tw = mesh_cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "tetwild"})
     gm = mesh_cache_key(np.zeros((3, 3)), np.zeros((1, 3), int), {"mesher": "gmsh"})
     assert tw != gm
     with pytest.raises(dm.MeshError, match="unknown mesher"):
-        dm.link_complement(cs, 0.3, 10, resolution="coarse", mesher="netgen")
+        dm.link_complement(cs, 0.3, 10, resolution=COARSE, mesher="netgen")
 
 
 def test_hopf_link_in_ball_via_gmsh(cache):
     from flatbundle.core.app.pipeline import Pipeline
     from flatbundle.core.stages.naming import class_name, holonomy_for_flips, loop_holonomies
 
-    d = ps.build_preset_domain("hopf-link", resolution="coarse")
+    d = ps.build_preset_domain("hopf-link", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.kind == "ball-complement"
     assert d.mesh.n_boundary_components == 3
     pipe = Pipeline(d.mesh)
@@ -129,7 +132,7 @@ def test_hopf_link_in_ball_via_gmsh(cache):
 def test_trefoil_zero_surfaces_via_gmsh(cache, trefoil, name, chi, orientable):
     from flatbundle.core.app.pipeline import Pipeline
 
-    d = trefoil if name == "trefoil" else ps.build_preset_domain(name, resolution="coarse")
+    d = trefoil if name == "trefoil" else ps.build_preset_domain(name, resolution=COARSE)
     assert d.info["mesher"] == "gmsh"
     topo = Pipeline(d.mesh).run([1], order=1, k=2).surface.topology()
     assert topo["boundary_loops"] == 1 and topo["components"] == 1
@@ -140,7 +143,7 @@ def test_trefoil_zero_surfaces_via_gmsh(cache, trefoil, name, chi, orientable):
 def test_solid_tube_via_gmsh(cache):
     from flatbundle.core.stages.homology import compute_topology
 
-    d = ps.build_preset_domain("solid-torus", resolution="coarse")
+    d = ps.build_preset_domain("solid-torus", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 1
     exact = kn.tube_volume_exact(d.curves, d.tube_radius, 16)
     assert abs(d.mesh.euclidean_volumes.sum() - exact) / exact < 0.01
@@ -150,7 +153,7 @@ def test_solid_tube_via_gmsh(cache):
 def test_user_surfaces_keep_tetwild_unless_asked(cache):
     s = box_surface([0, 0, 0], [1, 1, 1])
     assert dm.resolve_mesher("auto", generated=False) == "tetwild"
-    d = dm.complement_in_box([s], margin_abs=0.5, resolution="coarse", mesher="gmsh")
+    d = dm.complement_in_box([s], margin_abs=0.5, resolution=COARSE, mesher="gmsh")
     assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 2
     assert abs(d.mesh.euclidean_volumes.sum() - 7.0) < 1e-9
 

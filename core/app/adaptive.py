@@ -34,6 +34,9 @@ start level's, h_near the one asked for on Σ, h_sigma the one met, :func:`sigma
 are ``Domain.info["adaptive"]`` = {"adaptive_rounds": [...], "adaptive_converged": bool, and
 "adaptive_note" when the rounds did not settle}, keys of the JSON reports of ``surface`` and
 ``run``.
+
+Adaptive refinement is a strategy, not a resolution: it meshes a source round after round from a
+base :class:`Resolution` (``ADAPTIVE_START``), chosen at the edge (:class:`.meshplan.MeshPlan`).
 """
 
 from __future__ import annotations
@@ -48,13 +51,13 @@ import numpy as np
 
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
+from ..meshing.resolution import Resolution
 from ..stages.zeroset import TOPOLOGY_KEYS
+from .meshplan import ADAPTIVE_START
 from .pipeline import Pipeline, check_crossings
 from .query import Query
 from .sources import Source, UsageError
 
-#: the first round's uniform level
-ADAPTIVE_START = "coarse"
 #: at most this many rounds (solves)
 MAX_ROUNDS = 4
 #: the near-surface size shrinks by this factor per round
@@ -167,8 +170,8 @@ def surface_samples(surface: Any) -> np.ndarray:
 
 def _remesher(arg: str, mesher: str | None, tube_radius: float | None, domain: str | None,
               margin: float | None, surface: tuple | None = None
-              ) -> tuple[Callable[[str, tuple | None], Source], Any]:
-    """``mesh(level, size_field) -> Source`` for a knot / link complement, a surface file or
+              ) -> tuple[Callable[[Resolution, tuple | None], Source], Any]:
+    """``mesh(resolution, size_field) -> Source`` for a knot / link complement, a surface file or
     the ``surface`` (V, F) named ``arg``, and the preset (or None)."""
     from ..mesh.surface_files import CURVE_SUFFIXES, SURFACE_SUFFIXES, read_surface_file
     from .presets import build_preset_domain, list_presets, load_preset
@@ -213,22 +216,21 @@ SURFACE_NOTES = ("flat_triangles_flipped", "remesh_reason", "surface_remeshed",
 
 
 def _surface_remesher(V: np.ndarray, F: np.ndarray, name: str, which: str,
-                      margin: float | None) -> Callable[[str, tuple | None], Source]:
-    """``mesh(level, size_field)`` for a surface (V, F) (the solid it bounds or its complement
+                      margin: float | None) -> Callable[[Resolution, tuple | None], Source]:
+    """``mesh(resolution, size_field)`` for a surface (V, F) (the solid it bounds or its complement
     in a box or a ball), by gmsh only (no fTetWild fallback: a failure is the user's error).
     The first call checks the surface and remeshes it when it is much finer than the level
     (:func:`..meshing.user_surfaces.maybe_remesh`); every later call meshes that same surface
     (``domain.surfaces[0]``), so that the rounds differ only by the size field."""
-    from ..meshing.user_surfaces import DOMAINS as SURFACE_DOMAINS
+    from ..meshing import DOMAINS
     from ..meshing.user_surfaces import surface_domain
 
-    if which not in SURFACE_DOMAINS:
-        raise UsageError(f"unknown --domain {which!r}: choose one of "
-                         f"{', '.join(SURFACE_DOMAINS)}")
+    if which not in DOMAINS:
+        raise UsageError(f"unknown --domain {which!r}: choose one of {', '.join(DOMAINS)}")
     kw = dict(name=name, margin=0.25 if margin is None else margin, mesher="gmsh")
     first: dict = {}
 
-    def mesh(level: str, sf: tuple | None) -> Source:
+    def mesh(level: Resolution, sf: tuple | None) -> Source:
         if not first:
             d = _gmsh_only(lambda: surface_domain(V, F, which, resolution=level,
                                                   size_field=sf, **kw))
@@ -299,7 +301,7 @@ def stable(a: dict, b: dict, area_rtol: float = AREA_RTOL) -> bool:
 
 def adaptive_source(arg: str, holonomy: list[int] | None = None, flip: list[str] | None = None,
                     order: int | None = None, k: int | None = None, eigen: int | None = None,
-                    solver: str = "auto", start: str = ADAPTIVE_START,
+                    solver: str = "auto", start: Resolution = ADAPTIVE_START,
                     max_rounds: int = MAX_ROUNDS, area_rtol: float = AREA_RTOL,
                     mesher: str | None = None, tube_radius: float | None = None,
                     domain: str | None = None, margin: float | None = None,

@@ -18,7 +18,10 @@ from typing import Any
 
 from ..errors import FIELDS
 from ..mesh.tetmesh import MeshError
+from ..meshing import DOMAINS
+from ..meshing.resolution import ResolutionError
 from ..progress import Cancelled
+from .meshplan import MeshPlan
 from .mpi_ranks import error_line, on_ranks
 from .pipeline import Pipeline
 from .query import Query
@@ -111,11 +114,20 @@ def _query(args: argparse.Namespace) -> Query:
                  crossings=getattr(args, "crossings", "resolve"))
 
 
+def _plan(text: str) -> MeshPlan:
+    """argparse type of ``--resolution``: the one parse of the user's resolution (a level, a
+    glued count or ``adaptive``) into a :class:`.meshplan.MeshPlan`."""
+    try:
+        return MeshPlan.parse(text)
+    except ResolutionError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _open(args: argparse.Namespace, arg: str) -> Any:
     """The command's source (:class:`.source_spec.SourceSpec`), opened; ``--resolution
     adaptive`` refines the mesh near the zero surface of the command's query."""
-    if args.resolution == "adaptive" and (getattr(args, "phases", None) is not None
-                                          or getattr(args, "roots", None) is not None):
+    if args.resolution.adaptive and (getattr(args, "phases", None) is not None
+                                     or getattr(args, "roots", None) is not None):
         raise UsageError("--resolution adaptive refines near the zero surface of a real class "
                          "(--flip / --holonomy), not of a --phases / --roots character")
     return SourceSpec.from_args(arg, args.resolution, args.domain, args.margin, args.mesher,
@@ -348,11 +360,12 @@ def build_parser() -> argparse.ArgumentParser:
                         ".stl .ply .off, see --domain), knot/link polyline file (.txt .xyz: "
                         "x y z per line, a blank line between components), preset or glued "
                         "name")
-        sp.add_argument("--resolution", default=None,
+        sp.add_argument("--resolution", default=MeshPlan(), type=_plan,
                         help="mesh resolution for presets and surface files (coarse, preview, "
-                             "default, fine; adaptive: refined near the zero surface by gmsh, for "
-                             "link presets, curve files and surface files)")
-        sp.add_argument("--domain", default=None, choices=("solid", "box", "ball"),
+                             "default, fine; a number: a glued manifold's cells or subdivision; "
+                             "adaptive: refined near the zero surface by gmsh, for link presets, "
+                             "curve files and surface files)")
+        sp.add_argument("--domain", default=None, choices=DOMAINS,
                         help="surface files: the solid it bounds (default), or its complement "
                              "in a box or a ball; curve files: box (default) or ball")
         sp.add_argument("--margin", type=_finite, default=None,

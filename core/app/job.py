@@ -21,8 +21,7 @@ The spec (all keys but ``source`` optional)::
              | {"kind": "surface", "path": "surface.npz", "name": "Torus"}  # vertices, triangles
              | {"kind": "mesh", "path": "M.npz" | "M.vtu"},  # a tetrahedral mesh file
      "domain": "solid" | "box" | "ball", "mesher": "auto" | "gmsh" | "tetwild" | null,
-     "resolution": "preview" | "default" | ... | "adaptive"  # a level of RESOLUTIONS,
-                 | {"edge_length_fac": 0.05, ...} | null,  # or fTetWild's mesh parameters
+     "resolution": "coarse" | "preview" | "default" | "fine" | "adaptive" | N | {sizes} | null,
      "order": 1 | 2, "k": 10, "eigen": 0, "holonomy": [1, 0, ...] | null,
      "crossings": "resolve" | "raw",  # near-crossings of the zero set decided (default) or not
      "cut": false,  # compute: also the harmonic cut of the class (paper §10.3)
@@ -55,8 +54,11 @@ import numpy as np
 
 from ..errors import InputError, Phrased
 from ..mesh.tetmesh import MeshError
+from ..meshing import DOMAINS
+from ..meshing.resolution import ResolutionError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
 from ..stages.surftopo import mismatched_edges
+from .meshplan import MeshPlan
 from .pipeline import CROSSINGS, Pipeline
 from .query import Query
 from .report import (
@@ -146,18 +148,21 @@ def _optional(test: Callable[[object], bool]) -> Callable[[object], bool]:
 
 
 def _resolution_ok(x) -> bool:
-    if isinstance(x, dict):
-        return all(isinstance(k, str) and (_is_number(v) or isinstance(v, bool))
-                   for k, v in x.items())
-    return x is None or isinstance(x, str) or (_is_number(x) and x > 0)
+    """The rule of :meth:`.meshplan.MeshPlan.parse` (the one parser; :func:`open_pipeline`
+    builds the value)."""
+    try:
+        MeshPlan.parse(x)
+    except ResolutionError:
+        return False
+    return True
 
 
 #: the spec's optional fields: (test, what it must be); ``source`` is checked apart
 SPEC_FIELDS: dict[str, tuple[Callable[[object], bool], str]] = {
     "action": (lambda x: x in ("analyze", "compute"), '"analyze" or "compute"'),
-    "domain": (lambda x: x in ("solid", "box", "ball"), '"solid", "box" or "ball"'),
-    "resolution": (_resolution_ok, "a level name, a positive number, an object of mesh "
-                   "parameters or null"),
+    "domain": (lambda x: x in DOMAINS, '"solid", "box" or "ball"'),
+    "resolution": (_resolution_ok, "a level name, \"adaptive\", a positive number, an object "
+                   "of mesh parameters or null"),
     "mesher": (_optional(lambda x: x in ("auto", "gmsh", "tetwild")),
                '"auto", "gmsh", "tetwild" or null'),
     "order": (lambda x: _is_int(x) and x in (1, 2), "1 or 2"),

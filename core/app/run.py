@@ -14,6 +14,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from ..progress import Progress
 from .report import dumps, topology_summary
@@ -22,7 +23,7 @@ from .report import dumps, topology_summary
 OUTPUT_FILES = {"surface": "surface.ply", "mesh": "mesh.npz", "report": "report.json"}
 
 
-def run_source(name: str, out: Path, resolution: str | None = None, order: int | None = None,
+def run_source(name: str, out: Path, resolution: Any = None, order: int | None = None,
                k: int | None = None, eigen: int | None = None,
                holonomy: list[int] | None = None, flip: list[str] | None = None,
                progress: Progress | None = None, solver: str = "auto",
@@ -30,7 +31,9 @@ def run_source(name: str, out: Path, resolution: str | None = None, order: int |
                mesher: str | None = None, tube_radius: float | None = None,
                write: bool = True, crossings: str = "resolve") -> dict:
     """Run ``name`` end to end and write its outputs into ``out``; returns the report.
-    ``write=False``: compute only (a non-root MPI rank of ``--solver slepc``)."""
+    ``resolution``: a :class:`.meshplan.MeshPlan`, or what its ``parse`` takes (a level, a
+    glued count, ``"adaptive"``). ``write=False``: compute only (a non-root MPI rank of
+    ``--solver slepc``)."""
     from ..mesh.surface_io import write_surface
     from .query import Query
     from .source_spec import SourceSpec

@@ -5,9 +5,11 @@ The CLI's argument (a mesh, surface or curve file, a preset or glued name:
 of a mesh object, a mesh file: :meth:`SourceSpec.from_json`, the wire format of :mod:`.job`)
 become one frozen value. Its :meth:`~SourceSpec.key` is equal exactly when the mesh is the
 same (the job server reuses a Pipeline by it) and :meth:`~SourceSpec.open` is the one
-dispatch from a kind to its builder in :mod:`.sources`. The resolution is passed through as
-given; ``"adaptive"`` meshes, solves the spec's :class:`.query.Query` and remeshes
-(:mod:`.adaptive`), so that query is part of the spec and of its key.
+dispatch from a kind to its builder in :mod:`.sources`. How it is meshed is a
+:class:`.meshplan.MeshPlan` (a :class:`..meshing.resolution.Resolution` and a strategy), parsed
+here once from what the front end spelled; the adaptive strategy meshes, solves the spec's
+:class:`.query.Query` and remeshes (:mod:`.adaptive`), so that query is part of the spec and of
+its key.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Any
 
 from ..mesh.tetmesh import MeshError
 from ..progress import Progress
+from .meshplan import MeshPlan
 from .query import Query
 from .sources import (
     Source,
@@ -43,8 +46,6 @@ __all__ = ["KINDS", "SourceSpec", "open_source"]
 #: the kinds of source: a preset or glued manifold by name, a tetrahedral mesh file, a surface
 #: or polyline file (the CLI), a surface or curves as arrays in an .npz (the Blender job)
 KINDS = ("preset", "glued", "mesh", "surface-file", "curve-file", "surface", "curves")
-#: the resolution that remeshes near the zero surface of the spec's query
-ADAPTIVE = "adaptive"
 #: the arrays whose content identifies an .npz source (coordinates first, then integers)
 ARRAY_KEYS = {"surface": ("vertices", "triangles"), "curves": ("points", "counts")}
 
@@ -54,8 +55,9 @@ class SourceSpec:
     """A source by kind (:data:`KINDS`) and the fields that kind uses: ``name`` (a preset or
     glued name; the display name of the job's surface or curves), ``path`` (a file),
     ``names`` (the job's curve components), ``tube_radius``, ``domain`` (solid | box | ball),
-    ``margin``, ``mesher``, ``resolution`` (opaque: handed to the builder) and ``query`` (the
-    class an adaptive resolution follows; None otherwise)."""
+    ``margin``, ``mesher``, ``resolution`` (a :class:`.meshplan.MeshPlan`; what its
+    ``parse`` takes is parsed on construction) and ``query`` (the class the adaptive strategy
+    follows; None otherwise)."""
 
     kind: str
     name: str = ""
@@ -65,7 +67,7 @@ class SourceSpec:
     domain: str | None = None
     margin: float | None = None
     mesher: str | None = None
-    resolution: Any = None
+    resolution: MeshPlan = MeshPlan()
     query: Query | None = None
 
     def __post_init__(self) -> None:
@@ -73,10 +75,12 @@ class SourceSpec:
             raise ValueError(f"source kind {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.names is not None:
             object.__setattr__(self, "names", tuple(self.names))
+        object.__setattr__(self, "resolution", MeshPlan.parse(self.resolution))
 
     @property
     def adaptive(self) -> bool:
-        return self.resolution == ADAPTIVE
+        """Whether the adaptive strategy meshes this source."""
+        return self.resolution.adaptive
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -92,8 +96,10 @@ class SourceSpec:
         an adaptive resolution leaves those checks to :mod:`.adaptive` and keeps ``query``."""
         from ..mesh.surface_files import CURVE_SUFFIXES, SURFACE_SUFFIXES
 
-        path, check = Path(arg), resolution != ADAPTIVE
+        plan = MeshPlan.parse(resolution)
+        path, check = Path(arg), not plan.adaptive
         suffix = path.suffix.lower()
+        resolution = plan
         opts = dict(domain=domain, margin=margin, mesher=mesher, resolution=resolution,
                     query=None if check else (query or Query()))
         if suffix in CURVE_SUFFIXES:
@@ -114,8 +120,9 @@ class SourceSpec:
             return cls("preset", name=arg, tube_radius=tube_radius, **opts)
         if not suffix and arg in glued_names():
             return cls("glued", name=arg, tube_radius=tube_radius, **opts)
-        if check and path.exists() and resolution is not None:
-            raise UsageError(f"{arg!r} is a mesh already: the resolution {resolution!r} "
+        if check and path.exists() and plan.resolution.given:
+            raise UsageError(f"{arg!r} is a mesh already: the resolution "
+                             f"{plan.resolution.wire()!r} "
                              "applies to presets, glued names, surface and curve files")
         if check and not path.exists():
             if suffix:
@@ -134,8 +141,8 @@ class SourceSpec:
         file has its own: it is ignored). An adaptive resolution remeshes a preset or a
         surface for the spec's query (:meth:`.query.Query.from_json`)."""
         source = spec.get("source") or {}
-        kind, resolution = source.get("kind"), spec.get("resolution")
-        adaptive = resolution == ADAPTIVE
+        kind, resolution = source.get("kind"), MeshPlan.parse(spec.get("resolution"))
+        adaptive = resolution.adaptive
         if adaptive and kind not in ("preset", "surface"):
             raise UsageError("Adaptive resolution remeshes a knot or link preset or a surface: "
                              "choose another resolution for a curve or a mesh file.")
@@ -163,7 +170,8 @@ class SourceSpec:
         and an adaptive spec's query. Equal keys mean the same mesh."""
         return (self.kind, self._content(), self.name, self.names, self.tube_radius,
                 self.domain, self.margin, self.mesher,
-                json.dumps(self.resolution, sort_keys=True),
+                self.resolution.strategy,
+                json.dumps(self.resolution.resolution.wire(), sort_keys=True),
                 None if self.query is None else self.query.key())
 
     def _content(self) -> Any:
@@ -186,7 +194,7 @@ class SourceSpec:
         (:func:`.adaptive.adaptive_source`; ``progress`` sees its rounds)."""
         if self.adaptive:
             return self._open_adaptive(progress, solver)
-        res = self.resolution
+        res = self.resolution.resolution
         if self.kind == "preset":
             return open_preset(self.name, res)
         if self.kind == "glued":
@@ -219,7 +227,8 @@ class SourceSpec:
                                q.holonomy_list, q.flip_list, q.order, q.k, q.eigen,
                                solver=solver, mesher=self.mesher, tube_radius=self.tube_radius,
                                domain=self.domain, margin=self.margin, progress=progress,
-                               crossings=q.crossings, surface=surface)
+                               crossings=q.crossings, surface=surface,
+                               start=self.resolution.resolution)
 
 
 def _stamp(path: Path) -> tuple[int, int] | None:

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from ..mesh.domain import Domain
+from ..meshing import DOMAINS
+from ..meshing.resolution import UNSET, Resolution
 from .pipeline import Pipeline
-
-DOMAINS = ("solid", "box", "ball")
 
 
 class UsageError(ValueError):
@@ -85,16 +85,15 @@ def known_names() -> list[str]:
     return sorted(set(glued_names()) | set(preset_names()))
 
 
-def open_surface(path: Path, resolution: str | None = None, domain: str = "solid",
+def open_surface(path: Path, resolution: Resolution = UNSET, domain: str = "solid",
                  margin: float | None = None, mesher: str | None = None) -> Source:
     """The domain of a surface file: the solid it bounds, or its complement in a box or a
     ball, by ``domain``; ``margin`` and ``mesher`` as for
     :func:`..meshing.user_surfaces.surface_domain`."""
     from ..mesh.surface_files import read_surface_file
-    from ..meshing.user_surfaces import DOMAINS as SURFACE_DOMAINS
     from ..meshing.user_surfaces import surface_domain
 
-    if domain not in SURFACE_DOMAINS:
+    if domain not in DOMAINS:
         raise UsageError(f"unknown --domain {domain!r}: choose one of {', '.join(DOMAINS)}")
     V, F = read_surface_file(path)
     return Source(surface_domain(V, F, domain, resolution=resolution, name=path.stem,
@@ -106,7 +105,7 @@ def open_surface(path: Path, resolution: str | None = None, domain: str = "solid
 CURVE_TUBE_FRACTION = 0.03
 
 
-def open_curves(path: Path, resolution: str | None = None, domain: str = "box",
+def open_curves(path: Path, resolution: Resolution = UNSET, domain: str = "box",
                 margin: float | None = None, mesher: str | None = None,
                 tube_radius: float | None = None, size_field: tuple | None = None) -> Source:
     """The complement of a knot or link read from a polyline file (its tubes of radius
@@ -149,7 +148,7 @@ def checked_domain(which: str) -> str:
     return which
 
 
-def open_preset(name: str, resolution: Any = None) -> Source:
+def open_preset(name: str, resolution: Resolution = UNSET) -> Source:
     """A preset by name (or ``.toml`` path), meshed at ``resolution``, with its own class."""
     from .presets import PresetError, build_preset_domain, load_preset
 
@@ -160,14 +159,15 @@ def open_preset(name: str, resolution: Any = None) -> Source:
     return Source(build_preset_domain(preset, resolution=resolution), preset)
 
 
-def open_glued(name: str, resolution: Any = None) -> Source:
+def open_glued(name: str, resolution: Resolution = UNSET) -> Source:
     """A glued closed manifold of the catalog (:func:`..manifolds.catalog.glued_domain`)."""
     from ..manifolds.catalog import glued_domain
 
-    return Source(glued_domain(name, resolution))
+    return Source(glued_domain(name, resolution.glued))
 
 
-def open_surface_arrays(path: str | Path, name: str, domain: str, resolution: Any = None,
+def open_surface_arrays(path: str | Path, name: str, domain: str,
+                        resolution: Resolution = UNSET,
                         mesher: str | None = None) -> Source:
     """The domain of the job's surface (an .npz of :func:`surface_arrays`): the solid it
     bounds or its complement in a box or a ball (``domain``)."""
@@ -179,7 +179,7 @@ def open_surface_arrays(path: str | Path, name: str, domain: str, resolution: An
 
 
 def open_curve_arrays(path: str | Path, name: str, names: list[str] | None,
-                      tube_radius: float, domain: str, resolution: Any = None,
+                      tube_radius: float, domain: str, resolution: Resolution = UNSET,
                       mesher: str | None = None) -> Source:
     """The complement of a knot or link in a box or a ball from a Blender curve object:
     ``path`` an .npz with ``points`` (all components' points, in order) and ``counts``
