@@ -16,7 +16,7 @@ class SourceError(ValueError):
 
 
 #: the Resolution property's levels: (identifier, name, description); identifiers are the
-#: core's level names (``core.meshing.domains.RESOLUTIONS``), plus "adaptive" and "custom"
+#: core's level names (``core.meshing.resolution.LEVELS``), plus "adaptive" and "custom"
 RESOLUTION_ITEMS = [
     ("coarse", "Coarse", "Very coarse mesh: seconds, for a first look"),
     ("preview", "Preview", "Coarse mesh for a quick, fairly faithful look"),
@@ -34,13 +34,13 @@ NO_CLASS_PROBLEM = "This domain has H^1(M; Z2) = 0, so there is no nontrivial re
 
 
 def resolution_of(settings: Any) -> str | dict:
-    """The core's resolution argument: a named resolution, or for Custom the relative edge
-    length with the Preview level's mesh optimization (without it fTetWild leaves flat tets,
-    and the edge length barely changes the mesh)."""
+    """The job spec's ``"resolution"``: the panel's level, or for Custom the relative edge
+    length over the Preview level's optimization (:meth:`..core.meshing.resolution.Resolution
+    .custom_edge`), in the wire form the core parses back."""
     if settings.resolution == "custom":
-        from ..core.meshing.domains import RESOLUTIONS
+        from ..core.meshing.resolution import Resolution
 
-        return {**RESOLUTIONS["preview"], "edge_length_fac": float(settings.edge_length)}
+        return Resolution.custom_edge(settings.edge_length).wire()
     return settings.resolution
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -210,3 +211,17 @@ def test_the_adaptive_strategy_meshes_at_its_base_resolution(monkeypatch):
     with pytest.raises(_Stop):
         adaptive.adaptive_source("hopf-link", start=Resolution("preview"))
     assert seen == [Resolution("preview")]
+
+
+def test_the_panels_levels_are_the_cores_and_custom_is_the_cores_value():
+    """The add-on's Resolution items are the core's levels (plus the adaptive strategy and
+    Custom), and Custom's wire form parses back to the value the core builds for it."""
+    from flatbundle.core.meshing.resolution import LEVELS, RESOLUTIONS
+    from flatbundle.flatbundle_addon.spec import RESOLUTION_ITEMS, resolution_of
+
+    assert tuple(i[0] for i in RESOLUTION_ITEMS) == (*LEVELS, "adaptive", "custom")
+    wire = resolution_of(SimpleNamespace(resolution="custom", edge_length=0.07))
+    assert wire == {**RESOLUTIONS["preview"], "edge_length_fac": 0.07}
+    r = Resolution.parse(wire)
+    assert r.tetwild_params() == Resolution.custom_edge(0.07).tetwild_params()
+    assert resolution_of(SimpleNamespace(resolution="fine", edge_length=0.07)) == "fine"

@@ -68,7 +68,8 @@ def test_keys_equal_for_equal_specs_and_differ_for_different_meshes(tmp_path):
 
     assert key(resolution="coarse") == key(resolution="coarse", k=7, holonomy=[0])
     assert key(resolution="coarse") != key(resolution="preview")
-    assert key(resolution={"h": 0.1}) == key(resolution={"h": 0.1})
+    assert key(resolution={"edge_length_fac": 0.1}) == key(resolution={"edge_length_fac": 0.1})
+    assert key(resolution={"edge_length_fac": 0.1}) != key(resolution={"edge_length_fac": 0.2})
     # the same file named by the CLI and by the job is one source
     assert SourceSpec.from_args(MESH).key() == SourceSpec.from_json(
         {"source": {"kind": "mesh", "path": MESH}}).key()

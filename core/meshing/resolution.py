@@ -130,6 +130,13 @@ class Resolution:
         raise ResolutionError(f"a resolution is a level name, a positive number or mesher "
                               f"sizes, not {type(value).__name__} {value!r}", value=value)
 
+    @classmethod
+    def custom_edge(cls, edge_length_fac: float, base: str = "preview") -> Resolution:
+        """A custom relative edge length over the ``base`` level's mesh optimization (the
+        add-on's "Custom": without the optimization fTetWild leaves flat tets, and the edge
+        length barely changes the mesh)."""
+        return cls(level=base, sizes=(("edge_length_fac", float(edge_length_fac)),))
+
     @property
     def given(self) -> bool:
         """Whether anything was asked (an unset resolution takes the source's own level)."""
