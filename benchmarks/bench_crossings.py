@@ -43,7 +43,7 @@ def fold_angles(V, F):
     import numpy as np
 
     from flatbundle.core.mesh.trisurf import face_vectors
-    from flatbundle.core.stages.surftopo import triangle_edges
+    from flatbundle.core.stages.surfaces.surftopo import triangle_edges
 
     n = face_vectors(V, F)
     n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
@@ -61,8 +61,8 @@ def _folds(V, F) -> str:
 
 def case(name: str, pipe, flips: tuple[str, ...], repeat: int) -> str:
     """One line of the table: the raw and resolved extraction of one class on one mesh."""
-    from flatbundle.core.stages.crossings import resolve_section, smooth_resolved
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.surfaces.crossings import resolve_section, smooth_resolved
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
     h = pipe.resolve(flip=list(flips))
     vec = pipe.spectrum(h, 1, 4).eigenvectors[:, 0]

@@ -5,9 +5,10 @@ Run: ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_curvature.py [--quick
 1. Level sets with known H = (κ1+κ2)/2 — the sphere |x - c| = 0.3 of f = |x - c|² − r² and of
    f = |x - c| − r (H = 1/r), the cylinder (H = 1/(2r)) — marched in a jittered structured box
    (n³ cubes, interior vertices moved by up to 15 % of h): the section estimate
-   (:mod:`flatbundle.core.stages.sectioncurv`, P1 recovered / P2 per tet) and the cotan estimate
-   of the display surface (:func:`flatbundle.core.stages.curvature.surface_curvature`), error
-   of the area-weighted mean H and L1 error ∫|H − H_exact|/A, with the observed rates.
+   (:mod:`flatbundle.core.stages.surfaces.sectioncurv`, P1 recovered / P2 per tet) and the cotan
+   estimate of the display surface
+   (:func:`flatbundle.core.stages.surfaces.curvature.surface_curvature`),
+   error of the area-weighted mean H and L1 error ∫|H − H_exact|/A, with the observed rates.
 2. Flat membranes (exact H = 0): the torus3 plane and the unknot membranes in T³ (structured and
    gmsh), P1 and P2: area-weighted mean |H| and its quantiles from both estimates, and the
    vertex-level cotan value (rings = 0, the previous default) for comparison.
@@ -22,11 +23,11 @@ import numpy as np
 
 from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.curvature import mean_curvature_stats, surface_curvature
-from flatbundle.core.stages.elements import node_positions
-from flatbundle.core.stages.fem import tet_dofs
-from flatbundle.core.stages.sectioncurv import section_mean_curvature
-from flatbundle.core.stages.zeroset import zero_surface
+from flatbundle.core.stages.spectrum.elements import node_positions
+from flatbundle.core.stages.spectrum.fem import tet_dofs
+from flatbundle.core.stages.surfaces.curvature import mean_curvature_stats, surface_curvature
+from flatbundle.core.stages.surfaces.sectioncurv import section_mean_curvature
+from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
 R = 0.3
 CASES = {

@@ -6,8 +6,8 @@
 The pencils are the ~200k-tet link complements of benchmarks/bench_session.py (gmsh, from the
 mesh cache after the first run): ``hopf-B`` the Hopf link with the flip around B (the add-on's
 "new class" click), ``trefoil`` the trefoil with its default class. Per case: one CHOLMOD
-factorization of A − σB, then the block Krylov–Schur (core/stages/blockeig.py, one BLAS thread
-as in the spectrum stage) with
+factorization of A − σB, then the block Krylov–Schur (core/stages/spectrum/blockeig.py, one BLAS
+thread as in the spectrum stage) with
 
 * ``columns, block 2``: each column of a block solved alone (``cholmod.solve`` on a dense block
   loops over its columns: the solve before this benchmark), start block 2;
@@ -48,8 +48,8 @@ def pencil(case: str):
 
 
 def run(A, B, sigma, fact, k: int, mode: str, block: int) -> dict:
-    from flatbundle.core.stages.blockeig import block_shift_invert
-    from flatbundle.core.stages.factorizations import single_blas_thread
+    from flatbundle.core.stages.spectrum.blockeig import block_shift_invert
+    from flatbundle.core.stages.spectrum.factorizations import single_blas_thread
 
     t_solve = [0.0]
 
@@ -78,7 +78,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="runs per variant (minimum kept)")
     args = ap.parse_args()
 
-    from flatbundle.core.stages.factorizations import make_factorization
+    from flatbundle.core.stages.spectrum.factorizations import make_factorization
 
     print(f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; seconds: CPU (wall)")
     head = (f"{'case':8} {'k':>3} {'variant':16} {'steps':>5} {'cols':>5} {'solves':>7} "

@@ -18,8 +18,8 @@ import numpy as np
 
 from flatbundle.core.manifolds.catalog import glued_manifold
 from flatbundle.core.mesh.quality import mesh_quality
-from flatbundle.core.stages import fem
-from flatbundle.core.stages.spectrum import compute_spectrum
+from flatbundle.core.stages.spectrum import fem
+from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
 EXACT_VOLUME = {"torus3": 1.0, "halfturn": 1.0, "quarterturn": 1.0, "hantzsche-wendt": 1.0,
                 "poincare-sphere": 2 * np.pi**2 / 120, "seifert-weber": 11.199036,
@@ -72,8 +72,8 @@ def membrane_flatness(n: int = 16) -> None:
     from flatbundle.core.manifolds.carving import disc_cocycle
     from flatbundle.core.manifolds.platycosms import torus3_minus_cells, unknot_cells
     from flatbundle.core.mesh.structured import box_mesh, carve_cells
-    from flatbundle.core.stages.bundle import make_bundle
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.bundle.bundle import make_bundle
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
     print(f"\nUnknot tube (R 0.25, r 0.09, n = {n}): zero surface height deviation, P1 and P2")
     for kind, zc in (("torus", 0.5), ("torus", 0.75), ("box", 0.5), ("box", 0.75)):

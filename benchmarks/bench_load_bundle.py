@@ -9,7 +9,8 @@ Per ring (box minus a square solid torus, H_1 = Z; 20 → ~50k, 32 → ~200k, 55
   validated mesh: no re-validation);
 * ``load + validate``: the same arrays without the checksum (full :meth:`TetMesh.from_arrays`);
 * ``bundle first``: :func:`make_bundle` of the twisted class on a fresh mesh (builds the
-  vertex-star forest, :mod:`core.stages.stars`); ``bundle next``: another class, forest reused.
+  vertex-star forest, :mod:`core.stages.bundle.stars`); ``bundle next``: another class, forest
+  reused.
 
 Seconds are process CPU seconds (time.process_time), which a busy machine inflates less than
 wall time; each figure is the minimum of ``--repeat`` runs.
@@ -37,8 +38,8 @@ def _cpu(fn, repeat: int) -> float:
 def run(n: int, repeat: int, folder: Path) -> dict:
     from flatbundle.core.mesh.files import load_mesh, save_mesh
     from flatbundle.core.mesh.structured import box_mesh, carve_cells, square_ring_cells
-    from flatbundle.core.stages.bundle import make_bundle, u1_phase, z2_phase
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.bundle.bundle import make_bundle, u1_phase, z2_phase
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     q = n // 4
     mesh = carve_cells(box_mesh(n), n, square_ring_cells(q, n - 1 - q, n // 2))

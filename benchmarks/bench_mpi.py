@@ -75,8 +75,8 @@ def _reset_peak() -> None:
 
 def run_case(name: str, solver: str, k: int) -> dict | None:
     """One run in this process (under mpirun for slepc): rank 0 returns the record."""
-    from flatbundle.core.stages.bundle import make_bundle, z2_phase
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.bundle.bundle import make_bundle, z2_phase
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     base = _status_mb("VmRSS")
     n, order, _ = CASES[name]
@@ -104,7 +104,7 @@ def run_case(name: str, solver: str, k: int) -> dict | None:
         ranks = MPI.COMM_WORLD.Get_size()
         peak, base, mesh_peak, held, solve_peak = (max(col) for col in zip(*mem, strict=True))
     else:
-        from flatbundle.core.stages.spectrum import compute_spectrum
+        from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
         spec = compute_spectrum(mesh, psi, order=order, k=k, solver=solver)
         seconds = time.perf_counter() - t0

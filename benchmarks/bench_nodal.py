@@ -1,4 +1,4 @@
-"""Nodal-curve extraction (core/stages/nodal.py): seconds on structured boxes, P1 and P2.
+"""Nodal-curve extraction (core/stages/surfaces/nodal.py): seconds on structured boxes, P1 and P2.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_nodal.py
 
@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from flatbundle.core.mesh.structured import box_mesh
-from flatbundle.core.stages.nodal import nodal_curves
+from flatbundle.core.stages.surfaces.nodal import nodal_curves
 
 
 def main() -> None:

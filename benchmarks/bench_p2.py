@@ -28,9 +28,9 @@ sys.path.insert(0, os.path.dirname(__file__))
 def run(n: int, solver: str, k: int) -> dict:
     from bench_pipeline import _ring
 
-    from flatbundle.core.stages.bundle import make_bundle, z2_phase
-    from flatbundle.core.stages.homology import compute_topology
-    from flatbundle.core.stages.spectrum import SpectralProblem
+    from flatbundle.core.stages.bundle.bundle import make_bundle, z2_phase
+    from flatbundle.core.stages.spectrum.spectrum import SpectralProblem
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     mesh = _ring(n)
     topo = compute_topology(mesh)

@@ -73,10 +73,10 @@ def _loads(mesh) -> dict:
 
 
 def run_case(name: str, solver: str, k: int, edge: float) -> dict:
-    from flatbundle.core.stages.bundle import make_bundle, z2_phase
-    from flatbundle.core.stages.homology import compute_topology
-    from flatbundle.core.stages.spectrum import compute_spectrum
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.bundle.bundle import make_bundle, z2_phase
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     kind, n, order = CASES[name]
     t = {}

@@ -24,9 +24,9 @@ import numpy as np  # noqa: E402
 
 from flatbundle.core.mesh.structured import box_mesh  # noqa: E402
 from flatbundle.core.progress import throttled  # noqa: E402
-from flatbundle.core.stages.fem import tet_dofs  # noqa: E402
-from flatbundle.core.stages.spectrum import SpectralProblem  # noqa: E402
-from flatbundle.core.stages.zeroset import zero_surface  # noqa: E402
+from flatbundle.core.stages.spectrum.fem import tet_dofs  # noqa: E402
+from flatbundle.core.stages.spectrum.spectrum import SpectralProblem  # noqa: E402
+from flatbundle.core.stages.surfaces.zeroset import zero_surface  # noqa: E402
 
 
 def best(fn, repeat: int = 3) -> float:

@@ -45,7 +45,7 @@ def run_one(case: str, solver: str, mesh_path: str | None) -> dict:
     except ImportError:  # env vars above already ask for one thread
         threadpool_limits = None
 
-    from flatbundle.core.stages import spectrum
+    from flatbundle.core.stages.spectrum import spectrum
 
     for mod in ("cvxopt.cholmod", "sksparse.cholmod", "pyamg"):  # load BLAS pools before limits
         try:

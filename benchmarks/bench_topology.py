@@ -16,7 +16,7 @@ import numpy as np
 
 from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.homology import compute_topology
+from flatbundle.core.stages.topology.homology import compute_topology
 
 
 def box_minus_ring(n: int) -> TetMesh:

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from flatbundle.core.mesh.structured import box_mesh
-from flatbundle.core.stages.zeroset import zero_surface
+from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
 
 def run(n: int, order: int) -> None:

@@ -65,5 +65,5 @@ def avoid_compaction_stalls() -> bool:
 @functools.cache
 def before_large_arrays() -> bool:
     """:func:`avoid_compaction_stalls`, once per process: called where the first large arrays
-    are made (:meth:`.mesh.tetmesh.TetMesh.from_arrays`, :func:`.stages.fem.assemble`)."""
+    are made (:meth:`.mesh.tetmesh.TetMesh.from_arrays`, :func:`.stages.spectrum.fem.assemble`)."""
     return avoid_compaction_stalls()

@@ -169,7 +169,7 @@ def plot_isometry(out: Path, quick: bool) -> dict:
     import isometry_invariance as iso
 
     from flatbundle.core.manifolds.platycosms import torus3_minus_cells
-    from flatbundle.core.stages.spectrum import compute_spectrum
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
     n, k = (6, 20) if quick else (12, 40)
     block = max(1, n // 6)
@@ -186,7 +186,7 @@ def plot_convergence(out: Path, quick: bool) -> dict:
 
     from flatbundle.core.app.plots import convergence_plot
     from flatbundle.core.manifolds.platycosms import platycosm
-    from flatbundle.core.stages.spectrum import compute_spectrum
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
     ns = {1: (4, 6, 8, 12) if quick else (4, 6, 8, 12, 16, 24),
           2: (3, 4, 6) if quick else (3, 4, 6, 8, 12)}

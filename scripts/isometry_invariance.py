@@ -25,7 +25,7 @@ import numpy as np
 
 from flatbundle.core.app.plots import spectrum_plot
 from flatbundle.core.manifolds.platycosms import torus3_minus_cells
-from flatbundle.core.stages.spectrum import compute_spectrum
+from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
 LOOP = np.array([(0, 0, 0), (1, 0, 0), (2, 0, 0), (2, 1, 0), (2, 1, 1), (2, 2, 1), (1, 2, 1),
                  (0, 2, 1), (0, 2, 0), (0, 1, 0)])

@@ -29,8 +29,8 @@ from flatbundle.core.manifolds.dodecahedral import (
     klein_to_poincare,
 )
 from flatbundle.core.mesh.trisurf import vertex_normals
-from flatbundle.core.stages.spectrum import compute_spectrum
-from flatbundle.core.stages.zeroset import zero_surface
+from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
+from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
 
 def view_rotation() -> np.ndarray:

@@ -29,8 +29,8 @@ from flatbundle.core.app.presets import build_preset_domain, load_preset
 from flatbundle.core.manifolds.platycosms import unroll_periodic
 from flatbundle.core.mesh.trisurf import vertex_normals
 from flatbundle.core.meshing.resolution import Resolution
-from flatbundle.core.stages.curvature import surface_curvature
-from flatbundle.core.stages.zeroset import TOPOLOGY_KEYS
+from flatbundle.core.stages.surfaces.curvature import surface_curvature
+from flatbundle.core.stages.surfaces.zeroset import TOPOLOGY_KEYS
 
 
 def cube_edges(lo: np.ndarray, hi: np.ndarray, n: int = 300) -> np.ndarray:

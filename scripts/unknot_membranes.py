@@ -34,7 +34,7 @@ from flatbundle.core.manifolds.levelset import carve_levelset, tube_distance  # 
 from flatbundle.core.manifolds.platycosms import platycosm  # noqa: E402
 from flatbundle.core.mesh.domain import Domain  # noqa: E402
 from flatbundle.core.mesh.structured import box_mesh  # noqa: E402
-from flatbundle.core.stages.zeroset import TOPOLOGY_KEYS  # noqa: E402
+from flatbundle.core.stages.surfaces.zeroset import TOPOLOGY_KEYS  # noqa: E402
 
 R, r, Z0 = 0.25, 0.09, 0.8
 ELEV, AZIM = 4.0, -20.0  # nearly from the side: the membrane's bend is its silhouette

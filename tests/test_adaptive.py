@@ -61,7 +61,7 @@ def test_adaptive_hopf_link_is_stable_and_refined(monkeypatch):
     extracts its surface once (the caller of the solved pipeline gets the last one again, not
     a new extraction) and computes the mesh's local size and nearest vertices once."""
     from flatbundle.core.app import adaptive
-    from flatbundle.core.stages import zeroset
+    from flatbundle.core.stages.surfaces import zeroset
 
     calls = {"surface": 0, "local_size": 0, "nearest": 0}
 

@@ -99,7 +99,7 @@ def test_later_rounds_name_the_classes_by_the_first_rounds_loops():
     """A double torus in a box (H^1 = Z2², no named loops): the last round's basis is dual to
     the first round's own loops (as polylines), so "loop 2" is the same class in every round:
     the solved class flips around loop 2 and not around loop 1."""
-    from flatbundle.core.stages.naming import loop_holonomies
+    from flatbundle.core.stages.topology.naming import loop_holonomies
 
     src = adaptive_source(f"{SURFACES}/double-torus.off", flip=["loop 2"], domain="box", k=4)
     d = src.domain

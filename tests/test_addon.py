@@ -1381,7 +1381,7 @@ def test_the_orientation_seam_is_sharp_so_smooth_shading_keeps_both_normals(blen
     triangles traverse the same way carry ``sharp_edge``, and every face corner's smooth
     normal points to its own face's side (averaging the two opposite normals at the seam
     would shade it black: the corner normals there are ⟂ their faces)."""
-    from flatbundle.core.stages.surftopo import mismatched_edges
+    from flatbundle.core.stages.surfaces.surftopo import mismatched_edges
     from flatbundle.flatbundle_addon.bridge import mesh_from_arrays
 
     bpy = blender

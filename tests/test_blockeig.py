@@ -18,12 +18,12 @@ from threadpoolctl import threadpool_limits
 
 from flatbundle.core.manifolds.catalog import glued_domain, glued_manifold
 from flatbundle.core.mesh import load_mesh
-from flatbundle.core.stages import blockeig, factorizations, spectrum
-from flatbundle.core.stages.borth import phase_pivots
-from flatbundle.core.stages.bundle import character_phase, make_bundle
-from flatbundle.core.stages.fem import assemble
-from flatbundle.core.stages.homology import compute_topology
-from flatbundle.core.stages.naming import integer_dual_basis, integer_loop_holonomies
+from flatbundle.core.stages.bundle.bundle import character_phase, make_bundle
+from flatbundle.core.stages.spectrum import blockeig, factorizations, spectrum
+from flatbundle.core.stages.spectrum.borth import phase_pivots
+from flatbundle.core.stages.spectrum.fem import assemble
+from flatbundle.core.stages.topology.homology import compute_topology
+from flatbundle.core.stages.topology.naming import integer_dual_basis, integer_loop_holonomies
 
 TOL = 1e-10
 FIXTURES = Path(__file__).parent / "fixtures"

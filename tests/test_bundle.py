@@ -5,7 +5,7 @@ import pytest
 
 from flatbundle.core.mesh.structured import box_mesh, torus3_mesh
 from flatbundle.core.mesh.tetmesh import LOCAL_EDGES
-from flatbundle.core.stages.bundle import BundleError, make_bundle, trivial_bundle, z2_phase
+from flatbundle.core.stages.bundle.bundle import BundleError, make_bundle, trivial_bundle, z2_phase
 
 
 def gluing_phase(mesh, axis: int, turns: float) -> np.ndarray:
@@ -112,9 +112,9 @@ def test_classes_share_one_star_forest_and_match_one_shot_potentials():
     """The forest is built once per mesh; ψ of every class equals the one-shot BFS potentials
     on the vertex stars and on the edge stars (edge values derived from vertex ones)."""
     from flatbundle.core.mesh.structured import carve_cells, square_ring_cells
-    from flatbundle.core.stages.bundle import star_potential
-    from flatbundle.core.stages.homology import compute_topology
-    from flatbundle.core.stages.stars import mesh_stars
+    from flatbundle.core.stages.bundle.bundle import star_potential
+    from flatbundle.core.stages.bundle.stars import mesh_stars
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     mesh = carve_cells(box_mesh(8), 8, square_ring_cells(2, 5, 4))
     topo = compute_topology(mesh)

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from flatbundle.core.manifolds.catalog import glued_domain, glued_manifold
-from flatbundle.core.stages.bundle import character_phase, make_bundle, z2_phase
-from flatbundle.core.stages.homology import closedness_defect, compute_topology
-from flatbundle.core.stages.naming import integer_dual_basis, integer_loop_holonomies
-from flatbundle.core.stages.spectrum import compute_spectrum
+from flatbundle.core.stages.bundle.bundle import character_phase, make_bundle, z2_phase
+from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
+from flatbundle.core.stages.topology.homology import closedness_defect, compute_topology
+from flatbundle.core.stages.topology.naming import integer_dual_basis, integer_loop_holonomies
 
 
 def spectrum(mesh, phase, order=1, k=4):

@@ -11,7 +11,7 @@ from threadpoolctl import threadpool_limits
 
 from flatbundle.core.app.source_spec import open_source
 from flatbundle.core.manifolds.catalog import glued_manifold
-from flatbundle.core.stages.spectrum import CLUSTER_RTOL, SpectralProblem, compute_spectrum
+from flatbundle.core.stages.spectrum.spectrum import CLUSTER_RTOL, SpectralProblem, compute_spectrum
 
 
 def clusters(vals: np.ndarray, rtol: float) -> list[int]:

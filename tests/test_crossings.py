@@ -1,4 +1,4 @@
-"""Near-crossings of a zero set, decided one way (core/stages/crossings.py).
+"""Near-crossings of a zero set, decided one way (core/stages/surfaces/crossings.py).
 
 Independent truth: the zero set of x·y + r(z) in a box is two crossing planes resolved by the
 sign of r; with r of one sign it is two disjoint strips (χ 2), and every sign change of r
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from flatbundle.core.mesh.structured import box_mesh
-from flatbundle.core.stages.crossings import (
+from flatbundle.core.stages.surfaces.crossings import (
     near_singular_tets,
     product_fit,
     product_section,
@@ -17,7 +17,7 @@ from flatbundle.core.stages.crossings import (
     smooth_resolved,
     zero_set_euler,
 )
-from flatbundle.core.stages.zeroset import zero_surface
+from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,7 @@ def test_a_product_seeds_the_whole_double_curve(box):
 
 
 def test_p2_sections_are_resolved_on_their_sub_tets():
-    from flatbundle.core.stages.fem import tet_dofs
+    from flatbundle.core.stages.spectrum.fem import tet_dofs
 
     mesh = box_mesh((6, 6, 12), size=(2.0, 2.0, 4.0), origin=(-1.03, -0.97, -2.0))
     _, ndof = tet_dofs(mesh, 2)

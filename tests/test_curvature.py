@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flatbundle.core.stages.curvature import (
+from flatbundle.core.stages.surfaces.curvature import (
     cotan_laplacian,
     mean_curvature_stats,
     mixed_areas,
@@ -147,9 +147,9 @@ def test_membrane_flatter_in_torus3_than_in_box():
     from flatbundle.core.manifolds.carving import disc_cocycle
     from flatbundle.core.manifolds.platycosms import torus3_minus_cells, unknot_cells
     from flatbundle.core.mesh.structured import box_mesh, carve_cells
-    from flatbundle.core.stages.bundle import make_bundle
-    from flatbundle.core.stages.spectrum import compute_spectrum
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.bundle.bundle import make_bundle
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
     n, zc = 12, 0.75
     H = {}

@@ -11,15 +11,15 @@ import pytest
 from flatbundle.core.mesh.files import load_mesh
 from flatbundle.core.mesh.structured import box_mesh, carve_cells, square_ring_cells
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.curvature import surface_curvature
-from flatbundle.core.stages.cuts import (
+from flatbundle.core.stages.surfaces.curvature import surface_curvature
+from flatbundle.core.stages.surfaces.cuts import (
     CutError,
     cut_surface,
     harmonic_potential,
     harmonic_potentials,
 )
-from flatbundle.core.stages.homology import compute_topology
-from flatbundle.core.stages.loops import loop_holonomy
+from flatbundle.core.stages.topology.homology import compute_topology
+from flatbundle.core.stages.topology.loops import loop_holonomy
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -77,7 +77,7 @@ def test_harmonic_closed_coclosed_period(ring, name):
     assert abs(hol) == 1
     assert hc.loop_period(top.z2_loops[0]) == pytest.approx(hol, abs=1e-12)
     # the Dirichlet energy is minimal: any single-valued perturbation raises it
-    from flatbundle.core.stages.fem import element_matrices
+    from flatbundle.core.stages.spectrum.fem import element_matrices
 
     K, _ = element_matrices(mesh, 1)
     rng = np.random.default_rng(0)

@@ -1,4 +1,4 @@
-"""FEM assembly (core/stages/fem.py) against closed forms and invariants."""
+"""FEM assembly (core/stages/spectrum/fem.py) against closed forms and invariants."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from flatbundle.core.mesh.metric import Metric, hyperbolic_klein
 from flatbundle.core.mesh.structured import box_mesh, torus3_mesh
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages import elements, fem
+from flatbundle.core.stages.spectrum import elements, fem
 
 
 class ScaledMetric(Metric):

@@ -22,7 +22,7 @@ from flatbundle.core.mesh.quality import mesh_quality
 from flatbundle.core.mesh.structured import torus3_mesh
 from flatbundle.core.mesh.tetmesh import MeshError
 from flatbundle.core.meshing.resolution import Resolution
-from flatbundle.core.stages import fem
+from flatbundle.core.stages.spectrum import fem
 
 SMALL = {"torus3": 3, "halfturn": 3, "quarterturn": 3, "hantzsche-wendt": 6,
          "poincare-sphere": 2, "seifert-weber": 3, "rp3": 2}
@@ -192,7 +192,7 @@ def test_quality(meshes):
 
 
 def _topology():
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     return compute_topology
 
@@ -215,7 +215,7 @@ def test_h1_and_real_line_bundles(meshes, name):
 def test_poincare_sphere_spectrum():
     """S³/I* of radius 1: the first nonzero eigenvalue is 12·14 = 168 with multiplicity 13, none
     in (0, 168); the next is 20·22 = 440 (P2, 2172 DOFs, within 0.5 %)."""
-    from flatbundle.core.stages.spectrum import compute_spectrum
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
     sp = compute_spectrum(glued_manifold("poincare-sphere", 3), order=2, k=15)
     lam = np.sort(sp.eigenvalues)
@@ -230,9 +230,9 @@ def test_torus3_unknot_flat_membrane():
     from flatbundle.core.manifolds.carving import disc_cocycle
     from flatbundle.core.manifolds.platycosms import torus3_minus_cells, unknot_cells
     from flatbundle.core.mesh.structured import box_mesh, carve_cells
-    from flatbundle.core.stages.bundle import make_bundle
-    from flatbundle.core.stages.spectrum import compute_spectrum
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.bundle.bundle import make_bundle
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
     n = 12
     mesh = glued_manifold("torus3-unknot", n)
@@ -260,7 +260,7 @@ def test_isometric_complements_rotated_object():
     """An asymmetric object and its image under a 90° rotation of T³ (which changes the Kuhn
     triangulation around it): same spectrum up to discretization; P2 much closer than P1."""
     from flatbundle.core.manifolds.platycosms import torus3_minus_cells
-    from flatbundle.core.stages.spectrum import compute_spectrum
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
     loop = np.array([(0, 0, 0), (1, 0, 0), (2, 0, 0), (2, 1, 0), (2, 1, 1), (2, 2, 1),
                      (1, 2, 1), (0, 2, 1), (0, 2, 0), (0, 1, 0)])
@@ -322,7 +322,7 @@ def test_torus3_axis_loops_name_the_eight_classes():
     H^1(T³; Z2) = Z2³: the holonomy matrix is invertible and the classes are "flip around x" ..."""
     from flatbundle.core.app.pipeline import Pipeline
     from flatbundle.core.app.presets import build_preset_domain
-    from flatbundle.core.stages.naming import as_loop, loop_holonomies
+    from flatbundle.core.stages.topology.naming import as_loop, loop_holonomies
 
     d = build_preset_domain("torus3", resolution=Resolution("coarse"))
     assert d.kind == "glued" and d.component_names == ["x", "y", "z"]
@@ -382,7 +382,7 @@ def test_seifert_weber_minus_unknot():
     boundary on the tube — a disc, as the unknot bounds one in the ball."""
     from flatbundle.core.app.pipeline import Pipeline
     from flatbundle.core.app.presets import build_preset_domain
-    from flatbundle.core.stages.naming import loop_holonomies
+    from flatbundle.core.stages.topology.naming import loop_holonomies
 
     d = build_preset_domain("seifert-weber-unknot", resolution=Resolution("coarse"))
     m = d.mesh
@@ -404,7 +404,7 @@ def test_seifert_weber_minus_unknot():
 
 def test_poincare_sphere_minus_unknot():
     from flatbundle.core.manifolds.carving import carved_dodecahedral
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     m, curves = carved_dodecahedral("poincare-sphere", 5)
     t = compute_topology(m)

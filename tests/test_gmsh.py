@@ -43,7 +43,7 @@ def trefoil(cache):
 
 
 def test_trefoil_complement_via_gmsh(trefoil):
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     d = trefoil
     assert d.info["mesher"] == "gmsh" and d.summary()["mesher"] == "gmsh"
@@ -103,7 +103,11 @@ def test_gmsh_is_deterministic_and_cache_keyed_by_mesher(tmp_path, monkeypatch):
 
 def test_hopf_link_in_ball_via_gmsh(cache):
     from flatbundle.core.app.pipeline import Pipeline
-    from flatbundle.core.stages.naming import class_name, holonomy_for_flips, loop_holonomies
+    from flatbundle.core.stages.topology.naming import (
+        class_name,
+        holonomy_for_flips,
+        loop_holonomies,
+    )
 
     d = ps.build_preset_domain("hopf-link", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.kind == "ball-complement"
@@ -141,7 +145,7 @@ def test_trefoil_zero_surfaces_via_gmsh(cache, trefoil, name, chi, orientable):
 
 
 def test_solid_tube_via_gmsh(cache):
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     d = ps.build_preset_domain("solid-torus", resolution=COARSE)
     assert d.info["mesher"] == "gmsh" and d.mesh.n_boundary_components == 1
@@ -162,7 +166,7 @@ def test_torus3_smooth_unknot(cache):
     """Periodic gmsh mesh of the cube minus a round solid torus, glued: the cube's faces all
     identified (the only boundary left is the tube), H_1 = Z⁴, volume 1 − 2π²Rr² within 1 %."""
     from flatbundle.core.manifolds.catalog import glued_manifold
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     mesh = glued_manifold("torus3-unknot-smooth", "coarse")
     assert mesh.glued and mesh.n_components == 1 and mesh.n_boundary_components == 1

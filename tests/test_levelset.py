@@ -49,7 +49,7 @@ def test_box_minus_tube_volume_converges_and_surface_is_smooth():
 def test_smooth_carving_has_the_staircase_topology():
     from flatbundle.core.manifolds.carving import carved_dodecahedral
     from flatbundle.core.manifolds.platycosms import platycosm
-    from flatbundle.core.stages.homology import compute_topology
+    from flatbundle.core.stages.topology.homology import compute_topology
 
     m, _ = carved_dodecahedral("seifert-weber", 4, method="smooth")
     assert m.glued and m.n_boundary_components == 1

@@ -11,7 +11,7 @@ from flatbundle.core.app import presets as ps
 from flatbundle.core.app.pipeline import Pipeline
 from flatbundle.core.mesh.tetmesh import TetMesh
 from flatbundle.core.meshing import knots as kn
-from flatbundle.core.stages.naming import (
+from flatbundle.core.stages.topology.naming import (
     NamingError,
     class_name,
     holonomy_for_flips,
@@ -113,7 +113,7 @@ def test_unknot_inner_and_outer_membranes(name, chi, loops):
 
 
 def test_integer_inverse_exact_on_unimodular_and_refuses_others():
-    from flatbundle.core.stages.naming import integer_inverse
+    from flatbundle.core.stages.topology.naming import integer_inverse
 
     rng = np.random.default_rng(3)
     for _ in range(20):  # products of elementary matrices: unimodular, entries grow
@@ -131,8 +131,8 @@ def test_integer_inverse_exact_on_unimodular_and_refuses_others():
 
 def test_integer_dual_basis_of_hopf_meridians(hopf):
     """c'_j has period δ_jl around meridian l, and reduces mod 2 to the Z2 dual basis."""
-    from flatbundle.core.stages.loops import loop_holonomy
-    from flatbundle.core.stages.naming import (
+    from flatbundle.core.stages.topology.loops import loop_holonomy
+    from flatbundle.core.stages.topology.naming import (
         dual_basis,
         integer_dual_basis,
         integer_loop_holonomies,
@@ -170,7 +170,7 @@ def test_noise_does_not_move_the_cut_topology():
 def test_every_generator_name_in_flip_counts_when_the_basis_is_not_dual():
     """Three loops A, B, C around two generators (γ1 flips A, C; γ2 flips B, C): the basis is
     not dual, and ``flip=[both generator names]`` is γ1 + γ2, not γ1 alone."""
-    from flatbundle.core.stages.naming import ClassBasis
+    from flatbundle.core.stages.topology.naming import ClassBasis
 
     H = np.array([[1, 0, 1], [0, 1, 1]], dtype=np.uint8)
     names = tuple(class_name(H, list(r), ["A", "B", "C"]) for r in np.eye(2, dtype=int))
@@ -186,7 +186,7 @@ def test_every_generator_name_in_flip_counts_when_the_basis_is_not_dual():
 def test_one_gf2_elimination_serves_the_topology_and_the_names():
     """naming's solve_gf2 is the topology stage's (one elimination, reduction.rref_gf2); the
     echelon form of a rank-deficient matrix has rank-many pivots and the same row space."""
-    from flatbundle.core.stages import naming, reduction
+    from flatbundle.core.stages.topology import naming, reduction
 
     assert naming.solve_gf2 is reduction.solve_gf2
     rng = np.random.default_rng(3)

@@ -2,7 +2,7 @@
 
 The truth: sections whose zeros are known in closed form (a straight line, a circle) in trivial
 and in gauge-transformed bundles; the phase of the section evaluated along loops with the
-connection (``stages.sections``, which knows nothing of the extraction): W(∂D) is the signed
+connection (``stages.bundle.sections``, which knows nothing of the extraction): W(∂D) is the signed
 number of nodal curves through a disc D ⊂ M, and around a meridian γ of a knot W(γ) + hol(γ)
 is an integer that changes exactly where nodal arcs cross the tube swept by γ; on the 3-torus
 with phase θ the first eigenfunction e^{2πi(m+θ)·x} has no zeros and W = -θ along the axis.
@@ -19,10 +19,10 @@ from flatbundle.core.manifolds.catalog import glued_domain
 from flatbundle.core.mesh.locate import locate_points
 from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.meshing.knots import parallel_frames
-from flatbundle.core.stages.bundle import make_bundle
-from flatbundle.core.stages.naming import integer_loop_holonomies
-from flatbundle.core.stages.nodal import nodal_curves
-from flatbundle.core.stages.sections import phase_winding
+from flatbundle.core.stages.bundle.bundle import make_bundle
+from flatbundle.core.stages.bundle.sections import phase_winding
+from flatbundle.core.stages.surfaces.nodal import nodal_curves
+from flatbundle.core.stages.topology.naming import integer_loop_holonomies
 
 
 # ---------------------------------------------------------------------- helpers
@@ -223,14 +223,14 @@ def test_torsion_character_on_seifert_weber(seifert_weber, order):
     assert steps.max() < 3 * h and sum(len(p) - 1 for p in pieces) == s["nodal_segments"]
     # the same character from a cohomologous cocycle: the same nodal set
     mesh = seifert_weber.mesh
-    from flatbundle.core.stages.bundle import character_phase
+    from flatbundle.core.stages.bundle.bundle import character_phase
 
     g = np.random.default_rng(3).random(mesh.n_tets)
     tt = mesh.triangle_tets
     inner = tt[:, 1] >= 0
     phase = character_phase(seifert_weber.topology, [], [1, 0, 0])
     phase[inner] += g[tt[inner, 1]] - g[tt[inner, 0]]
-    from flatbundle.core.stages.spectrum import compute_spectrum
+    from flatbundle.core.stages.spectrum.spectrum import compute_spectrum
 
     b2 = make_bundle(mesh, phase)
     spec = compute_spectrum(mesh, b2.psi(order), order=order, k=2)

@@ -10,7 +10,7 @@ import scipy.sparse as sp
 from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.parallel.partition import morton_codes, partition
 from flatbundle.core.parallel.slepc_solver import _real_form
-from flatbundle.core.stages.fem import assemble, element_matrices, tet_dofs
+from flatbundle.core.stages.spectrum.fem import assemble, element_matrices, tet_dofs
 
 
 def test_morton_codes_order_the_octants():

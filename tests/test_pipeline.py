@@ -76,7 +76,7 @@ def test_zero_sets_are_extracted_once_per_class_order_eigen_and_vector(ring, mon
     eigenvector is the same; another eigen index or order is another surface; the cached one
     is read-only (callers share it) and equals a fresh extraction of the current vector; a
     character's real section is cached the same way and dropped with the character."""
-    from flatbundle.core.stages import zeroset
+    from flatbundle.core.stages.surfaces import zeroset
 
     calls = []
     real = zeroset.zero_surface

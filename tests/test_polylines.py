@@ -5,7 +5,7 @@ import numpy as np
 
 from flatbundle.core.mesh import polylines
 from flatbundle.core.meshing import curves
-from flatbundle.core.stages import loops
+from flatbundle.core.stages.topology import loops
 
 
 def test_curves_and_loops_sample_by_the_one_parametrization():

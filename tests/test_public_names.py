@@ -70,10 +70,10 @@ def test_the_pipelines_results_are_typed_as_what_they_are():
     from flatbundle.core.app import pipeline as pl
     from flatbundle.core.app import results
     from flatbundle.core.mesh.structured import torus3_mesh
-    from flatbundle.core.stages.cuts import HarmonicCut
-    from flatbundle.core.stages.homology import Topology
-    from flatbundle.core.stages.spectrum import Spectrum
-    from flatbundle.core.stages.zeroset import ZeroSurface
+    from flatbundle.core.stages.spectrum.spectrum import Spectrum
+    from flatbundle.core.stages.surfaces.cuts import HarmonicCut
+    from flatbundle.core.stages.surfaces.zeroset import ZeroSurface
+    from flatbundle.core.stages.topology.homology import Topology
 
     ns = {"Topology": Topology, "Spectrum": Spectrum, "ZeroSurface": ZeroSurface,
           "HarmonicCut": HarmonicCut}

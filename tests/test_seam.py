@@ -7,8 +7,8 @@ import pytest
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from flatbundle.core.stages.seam import orient_with_seam
-from flatbundle.core.stages.surftopo import _edge_pairs, _half_edges, surface_topology
+from flatbundle.core.stages.surfaces.seam import orient_with_seam
+from flatbundle.core.stages.surfaces.surftopo import _edge_pairs, _half_edges, surface_topology
 
 
 def _mismatch_edges(F):
@@ -107,8 +107,8 @@ def _welded_positions(surf) -> np.ndarray:
     """(f,3,3) corner positions of the welded triangles (from the crossing keys and values)."""
     f, psi = surf.section
     m = surf.mesh
-    from flatbundle.core.stages.elements import node_positions
-    from flatbundle.core.stages.fem import tet_dofs
+    from flatbundle.core.stages.spectrum.elements import node_positions
+    from flatbundle.core.stages.spectrum.fem import tet_dofs
 
     nodes, _ = tet_dofs(m, surf.order)
     X = node_positions(m.corners, surf.order)
@@ -129,7 +129,7 @@ def test_mismatched_edges_of_the_band_display_are_its_seam(band):
     """The display triangles are oriented coherently except across the seam: the edges two of
     them traverse the same way (what the add-on marks sharp) are seam edges, and there are
     some (a band with a crosscap has no coherent orientation)."""
-    from flatbundle.core.stages.surftopo import mismatched_edges
+    from flatbundle.core.stages.surfaces.surftopo import mismatched_edges
 
     F = np.asarray(band.triangles)
     got = mismatched_edges(F)
@@ -184,8 +184,8 @@ def test_the_seam_and_the_topology_share_one_half_edge_structure(band, monkeypat
     """zero_surface builds the welded triangles' half-edges once: the seam uses them and
     topology() reuses them (of the triangles before the orientation flips, which change no
     number), and what it reports equals the topology recomputed from the oriented triangles."""
-    from flatbundle.core.stages import surftopo
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.surfaces import surftopo
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
     calls = []
     real = surftopo._half_edges

@@ -9,15 +9,15 @@ import pytest
 from flatbundle.core.mesh.locate import locate_points
 from flatbundle.core.mesh.structured import box_mesh
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.curvature import surface_curvature
-from flatbundle.core.stages.elements import node_positions
-from flatbundle.core.stages.fem import tet_dofs
-from flatbundle.core.stages.sectioncurv import (
+from flatbundle.core.stages.spectrum.elements import node_positions
+from flatbundle.core.stages.spectrum.fem import tet_dofs
+from flatbundle.core.stages.surfaces.curvature import surface_curvature
+from flatbundle.core.stages.surfaces.sectioncurv import (
     curvature_summary,
     section_curvature,
     section_mean_curvature,
 )
-from flatbundle.core.stages.zeroset import zero_surface
+from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
 R = 0.3
 

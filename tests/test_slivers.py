@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from flatbundle.core.stages.slivers import merge_slivers
-from flatbundle.core.stages.zeroset import surface_topology
+from flatbundle.core.stages.surfaces.slivers import merge_slivers
+from flatbundle.core.stages.surfaces.zeroset import surface_topology
 
 
 def _grid(n: int = 6):
@@ -59,7 +59,7 @@ def _on_square_boundary(W: np.ndarray, n: int = 6) -> np.ndarray:
 def test_boundary_vertex_stays_on_the_boundary():
     """A sliver between a boundary vertex and an interior one of lower index: the class is
     placed at the boundary vertex (it used to go to the lowest index, off the boundary)."""
-    from flatbundle.core.stages.surftopo import topology_and_boundary
+    from flatbundle.core.stages.surfaces.surftopo import topology_and_boundary
 
     V, F = _grid()
     t = 1  # triangle (0, 7, 8): vertex 0 is the corner (0, 0), 1 .. 6 lie on x = 0

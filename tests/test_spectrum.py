@@ -1,4 +1,5 @@
-"""Spectra (core/stages/spectrum.py) against analytic eigenvalues of the cube and the 3-torus."""
+"""Spectra (core/stages/spectrum/spectrum.py) against analytic eigenvalues of the cube and the
+3-torus."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import pytest
 
 from flatbundle.core.mesh.metric import Metric
 from flatbundle.core.mesh.structured import box_mesh, torus3_mesh
-from flatbundle.core.stages import fem, spectrum
+from flatbundle.core.stages.spectrum import fem, spectrum
 
 PI2 = np.pi**2
 #: unit cube Neumann: π²(l²+m²+n²) = 0, 1×3, 2×3, 3, 4×3 (in units of π²)
@@ -130,7 +131,7 @@ def test_solvers_agree(solver: str) -> None:
     through it equal dense LAPACK's (real and complex Hermitian pencils, > DENSE_MAX DOFs)."""
     from scipy.linalg import eigh
 
-    from flatbundle.core.stages import factorizations
+    from flatbundle.core.stages.spectrum import factorizations
 
     if solver == "cvxopt-cholmod":
         pytest.importorskip("cvxopt")
@@ -156,7 +157,7 @@ def test_cholmod_block_solves_equal_column_solves() -> None:
     column as the one-column path does, for real and complex factors and right-hand sides,
     at every width (1, 2: the dense solve; 3 and more: the sparse block)."""
     pytest.importorskip("cvxopt")
-    from flatbundle.core.stages import factorizations
+    from flatbundle.core.stages.spectrum import factorizations
 
     mesh = torus3_mesh(9)
     rng = np.random.default_rng(3)
@@ -176,7 +177,7 @@ def test_cholmod_block_solves_equal_column_solves() -> None:
 
 
 def test_nested_dissection_is_a_permutation() -> None:
-    from flatbundle.core.stages.factorizations import nested_dissection
+    from flatbundle.core.stages.spectrum.factorizations import nested_dissection
 
     asm = fem.assemble(box_mesh(8))
     p = nested_dissection(asm.A, leaf=16)
@@ -216,7 +217,7 @@ def test_bad_arguments() -> None:
 def test_eigensolve_runs_with_one_blas_thread():
     """The shift-invert loop limits every BLAS pool to one thread (and restores it after)."""
     threadpoolctl = pytest.importorskip("threadpoolctl")
-    from flatbundle.core.stages.factorizations import single_blas_thread
+    from flatbundle.core.stages.spectrum.factorizations import single_blas_thread
 
     with single_blas_thread():
         inside = [d["num_threads"] for d in threadpoolctl.threadpool_info()
@@ -242,7 +243,7 @@ def test_progress_reports_the_converged_share_increasing_inside_zero_and_one() -
     """Cube, trivial bundle, k = 10: clusters 0, π² (×3), 2π² (×3), 3π², 4π² (×3). The block
     eigensolver reports ``("spectrum", share)`` after its steps: several values, strictly
     increasing, all in (0, 1); the eigenpairs are those of a run without a callback."""
-    from flatbundle.core.stages.blockeig import converged_share
+    from flatbundle.core.stages.spectrum.blockeig import converged_share
 
     m = box_mesh(10)  # 1331 DOFs: the block solver, not the dense path
     seen: list[tuple[str, float]] = []

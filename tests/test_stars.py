@@ -1,11 +1,11 @@
-"""The vertex-star forest read from the star table (core/stages/stars.py) against the general
+"""The vertex-star forest read from the star table (core/stages/bundle/stars.py) against the general
 BFS forest over the link list."""
 
 import numpy as np
 
 from flatbundle.core.mesh.structured import box_mesh, carve_cells, square_ring_cells
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.stars import StarForest
+from flatbundle.core.stages.bundle.stars import StarForest
 
 
 def _exact(mesh, rng):

@@ -289,10 +289,10 @@ def test_smoothed_resolved_surface_is_written_as_reported(order, tmp_path):
     box's faces."""
     from flatbundle.core.mesh.structured import box_mesh
     from flatbundle.core.mesh.surface_io import write_surface
-    from flatbundle.core.stages.crossings import resolve_crossings, smooth_resolved
-    from flatbundle.core.stages.elements import node_positions
-    from flatbundle.core.stages.fem import tet_dofs
-    from flatbundle.core.stages.zeroset import zero_surface
+    from flatbundle.core.stages.spectrum.elements import node_positions
+    from flatbundle.core.stages.spectrum.fem import tet_dofs
+    from flatbundle.core.stages.surfaces.crossings import resolve_crossings, smooth_resolved
+    from flatbundle.core.stages.surfaces.zeroset import zero_surface
 
     box = box_mesh((6, 6, 12), size=(2.0, 2.0, 4.0), origin=(-1.03, -0.97, -2.0))
     nodes, ndof = tet_dofs(box, order)

@@ -11,9 +11,17 @@ import pytest
 
 from flatbundle.core.mesh.structured import box_mesh, torus3_mesh
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.homology import closedness_defect, compute_topology, edge_relations
-from flatbundle.core.stages.loops import holonomy_along_polyline, loop_holonomy, loop_polyline
-from flatbundle.core.stages.reduction import smith_normal_form
+from flatbundle.core.stages.topology.homology import (
+    closedness_defect,
+    compute_topology,
+    edge_relations,
+)
+from flatbundle.core.stages.topology.loops import (
+    holonomy_along_polyline,
+    loop_holonomy,
+    loop_polyline,
+)
+from flatbundle.core.stages.topology.reduction import smith_normal_form
 
 # ---------------------------------------------------------------------- meshes
 
@@ -259,7 +267,7 @@ def test_disjoint_union_adds_betti_numbers():
 
 def test_primal_edge_cycles_are_closed_edge_paths_with_the_dual_holonomy():
     from flatbundle.core.mesh.structured import box_mesh, carve_cells, square_ring_cells
-    from flatbundle.core.stages.loops import holonomy_along_polyline, primal_edge_cycle
+    from flatbundle.core.stages.topology.loops import holonomy_along_polyline, primal_edge_cycle
 
     mesh = carve_cells(box_mesh(9), 9, square_ring_cells(2, 6, 4))
     topo = compute_topology(mesh)

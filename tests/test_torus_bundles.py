@@ -9,7 +9,7 @@ import pytest
 
 from flatbundle.core.app.pipeline import Pipeline
 from flatbundle.core.manifolds.platycosms import platycosm
-from flatbundle.core.stages.naming import holonomy_for_flips, loop_holonomies
+from flatbundle.core.stages.topology.naming import holonomy_for_flips, loop_holonomies
 
 L = 2.0
 

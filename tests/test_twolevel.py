@@ -1,4 +1,4 @@
-"""The P1-coarse two-level LOBPCG for P2 (core/stages/twolevel.py, solver 'lobpcg-p1').
+"""The P1-coarse two-level LOBPCG for P2 (core/stages/spectrum/twolevel.py, solver 'lobpcg-p1').
 
 Checked against independent facts: P1 sections are P2 sections (the prolongation reproduces the
 P1 pencil exactly, Pᴴ S2 P = S1, and keeps a P1 eigenvector's Rayleigh quotient), and the P2
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from flatbundle.core.mesh import load_mesh
-from flatbundle.core.stages import spectrum
-from flatbundle.core.stages.bundle import character_phase, make_bundle, z2_phase
-from flatbundle.core.stages.fem import assemble
-from flatbundle.core.stages.homology import compute_topology
-from flatbundle.core.stages.twolevel import TwoLevelPreconditioner, p1_prolongation
+from flatbundle.core.stages.bundle.bundle import character_phase, make_bundle, z2_phase
+from flatbundle.core.stages.spectrum import spectrum
+from flatbundle.core.stages.spectrum.fem import assemble
+from flatbundle.core.stages.spectrum.twolevel import TwoLevelPreconditioner, p1_prolongation
+from flatbundle.core.stages.topology.homology import compute_topology
 
 FIXTURES = Path(__file__).parent / "fixtures"
 
@@ -111,7 +111,7 @@ def test_lobpcg_p1_needs_a_prolongation_and_is_the_factorization_at_p1(torus):
 
 def test_unconverged_lobpcg_raises(torus):
     """Too few iterations: the explicit residual check refuses the pairs."""
-    from flatbundle.core.stages.twolevel import lobpcg_two_level
+    from flatbundle.core.stages.spectrum.twolevel import lobpcg_two_level
 
     mesh, topo = torus
     b = _bundle(mesh, topo, "twisted")
@@ -142,7 +142,7 @@ def test_auto_takes_lobpcg_p1_for_large_p2_at_small_k(torus, monkeypatch):
 def test_auto_falls_back_to_the_factorization_when_lobpcg_stalls(torus, monkeypatch):
     """'auto' never fails where the factorization would not: a stalled LOBPCG (here: 2
     iterations allowed) hands over to it; an explicit 'lobpcg-p1' raises instead."""
-    from flatbundle.core.stages import twolevel
+    from flatbundle.core.stages.spectrum import twolevel
 
     mesh, topo = torus
     monkeypatch.setattr(spectrum, "P2_TWO_LEVEL_MIN", 0)

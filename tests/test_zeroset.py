@@ -9,7 +9,7 @@ import pytest
 from flatbundle.core.mesh.structured import box_mesh, torus3_mesh
 from flatbundle.core.mesh.surface_io import read_surface, write_ply, write_surface
 from flatbundle.core.mesh.tetmesh import TetMesh
-from flatbundle.core.stages.zeroset import surface_topology, zero_surface
+from flatbundle.core.stages.surfaces.zeroset import surface_topology, zero_surface
 
 
 # ---------------------------------------------------------------------- helpers
@@ -351,7 +351,7 @@ def test_twisted_torus3_with_make_bundle(order):
     """End to end with core.bundle: ω = -1 across the plane x = 0 ≡ 1 of T³; the coefficients
     of the antiperiodic cos(π(x - 0.07)) are read off in any tet, f^σ = ψ_τσ F(x_τσ) (ψ = ±1),
     and must agree across the star: the bundle's gauge then drives the marching."""
-    bundle = pytest.importorskip("flatbundle.core.stages.bundle")
+    bundle = pytest.importorskip("flatbundle.core.stages.bundle.bundle")
     from flatbundle.core.mesh.tetmesh import LOCAL_EDGES
 
     m = torus3_mesh(5)
@@ -378,8 +378,8 @@ def test_twisted_torus3_with_make_bundle(order):
 def test_first_twisted_eigenfunction_of_a_thin_half_turn_torus_is_a_mobius_band():
     """End to end (bundle + spectrum): on the thin half-turn solid torus the lowest twisted mode
     is ≈ π² (a line through the axis × z, antiperiodic under the half-turn): a Möbius band."""
-    bundle = pytest.importorskip("flatbundle.core.stages.bundle")
-    spectrum = pytest.importorskip("flatbundle.core.stages.spectrum")
+    bundle = pytest.importorskip("flatbundle.core.stages.bundle.bundle")
+    spectrum = pytest.importorskip("flatbundle.core.stages.spectrum.spectrum")
     m, psi = half_turn_solid_torus(n=6, nz=5, L=0.3)
     on = (m.points[m.triangles, 2] == 0).all(1) & m.interior_triangles
     b = bundle.make_bundle(m, np.where(on, 0.5, 0.0))

@@ -52,7 +52,7 @@ import numpy as np
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError
 from ..meshing.resolution import Resolution
-from ..stages.zeroset import TOPOLOGY_KEYS
+from ..stages.surfaces.zeroset import TOPOLOGY_KEYS
 from .meshplan import ADAPTIVE_START
 from .pipeline import Pipeline, check_crossings
 from .query import Query
@@ -264,9 +264,9 @@ def _gmsh_only(make: Callable[[], Domain]) -> Domain:
 def _named_loops(src: Source, pipe: Pipeline) -> tuple[list[np.ndarray], list[str]]:
     """The first round's loops as polylines and their names, for a domain that names none (a
     surface file): the topology's own dual loops of one mesh are not those of the next, so
-    the later rounds name their classes by these (:func:`..stages.loops.loop_polyline`,
+    the later rounds name their classes by these (:func:`..stages.topology.loops.loop_polyline`,
     through tet and face barycentres: inside the domain, which every round meshes alike)."""
-    from ..stages.loops import loop_polyline
+    from ..stages.topology.loops import loop_polyline
 
     if src.domain.loops or not pipe.basis.n:
         return [], []

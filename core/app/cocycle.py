@@ -33,10 +33,10 @@ class CocycleSurface:
 
     def topology(self) -> dict[str, Any]:
         """χ, boundary loops, components and orientability of the welded support (the rules of
-        :func:`..stages.surftopo.surface_topology`), and the vertex and triangle counts of the
-        display surface (the one written: a vertex per position on glued meshes)."""
+        :func:`..stages.surfaces.surftopo.surface_topology`), and the vertex and triangle counts of
+        the display surface (the one written: a vertex per position on glued meshes)."""
         if self._topology is None:
-            from ..stages.zeroset import TOPOLOGY_KEYS, surface_topology
+            from ..stages.surfaces.zeroset import TOPOLOGY_KEYS, surface_topology
 
             top = surface_topology(self.welded_triangles)  # the empty support included
             self._topology = {"vertices": int(len(self.vertices)),
@@ -47,7 +47,7 @@ class CocycleSurface:
 
 def cocycle_surface(mesh: TetMesh, phase: np.ndarray, tol: float = 1e-9) -> CocycleSurface:
     """The interior triangles where the cochain ``phase`` (nt,) (turns, as in
-    :class:`..stages.bundle.Bundle`) is nonzero mod 1."""
+    :class:`..stages.bundle.bundle.Bundle`) is nonzero mod 1."""
     phase = np.mod(np.asarray(phase, dtype=np.float64), 1.0)
     if phase.shape != (len(mesh.triangles),):
         raise ValueError(f"phase must have one value per triangle ({len(mesh.triangles)}), "

@@ -57,7 +57,7 @@ from ..mesh.tetmesh import MeshError
 from ..meshing import DOMAINS
 from ..meshing.resolution import ResolutionError
 from ..progress import CancelCheck, Cancelled, Progress, throttled
-from ..stages.surftopo import mismatched_edges
+from ..stages.surfaces.surftopo import mismatched_edges
 from .meshplan import MeshPlan
 from .pipeline import CROSSINGS, Pipeline
 from .query import Query
@@ -96,7 +96,8 @@ def _surface_arrays(obj) -> tuple[np.ndarray, np.ndarray] | None:
 def zero_surface_arrays(surf) -> dict[str, np.ndarray]:
     """The display arrays of a zero surface: ``surface_vertices`` (k,3), ``surface_triangles``
     (f,3) and ``surface_seam`` (s,2): the vertex pairs of its orientation seam on the display
-    triangles (:func:`..stages.surftopo.mismatched_edges`), where a renderer must split normals."""
+    triangles (:func:`..stages.surfaces.surftopo.mismatched_edges`), where a renderer must split
+    normals."""
     F = np.asarray(surf.triangles, dtype=np.int64)
     return {"surface_vertices": np.asarray(surf.vertices, dtype=np.float64),
             "surface_triangles": F, "surface_seam": mismatched_edges(F)}
@@ -248,7 +249,7 @@ def run_job(spec: dict, progress: Progress | None = None,
     whether the pipeline came from that cache, ``"timings"`` the seconds of the stages this
     job ran (a stage missing from it was reused).
     """
-    from ..stages.cuts import CutError
+    from ..stages.surfaces.cuts import CutError
 
     progress = progress or (lambda stage, fraction: None)
     cancel = cancel or (lambda: False)

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..meshing.resolution import Resolution
-from ..stages.zeroset import TOPOLOGY_KEYS
+from ..stages.surfaces.zeroset import TOPOLOGY_KEYS
 
 #: the two inputs of the study: preset name and how its (noisy) domain is built
 CASES = ("solid-torus", "trefoil")

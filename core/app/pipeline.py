@@ -2,13 +2,13 @@
 
 A *domain* (a mesh with its named loops and component names, :class:`..mesh.domain.Domain`)
 goes into one :class:`Pipeline`. Its topology (stage 1) carries the named basis of
-H^1(M;Z2) from construction (:class:`..stages.naming.ClassBasis`), so a class — a 0/1 vector
-or a list of loop names to flip around — means the same in every command, in Python and in the
-Blender panel. Then stage 2–3 (ω and ψ), stage 4 (spectrum) and stage 5 (zero set, cuts).
+H^1(M;Z2) from construction (:class:`..stages.topology.naming.ClassBasis`), so a class — a 0/1
+vector or a list of loop names to flip around — means the same in every command, in Python and in
+the Blender panel. Then stage 2–3 (ω and ψ), stage 4 (spectrum) and stage 5 (zero set, cuts).
 
 What a change of settings does not invalidate is kept: the topology and basis survive a new
 class, the assembled pencil and its factorization survive a larger k or a new eigen index
-(one :class:`..stages.spectrum.SpectralProblem` per (class, order)), and a zero set is
+(one :class:`..stages.spectrum.spectrum.SpectralProblem` per (class, order)), and a zero set is
 extracted once per (class or character, order, eigen index) while the eigenvector it comes
 from is the same (:meth:`Pipeline.surface`).
 """
@@ -26,16 +26,16 @@ from ..errors import InputError
 from ..mesh.domain import Domain
 from ..mesh.tetmesh import MeshError, TetMesh
 from ..progress import CancelCheck, Cancelled, Progress, never_cancel, no_progress
-from ..stages.bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2_phase
-from ..stages.naming import ClassBasis, NamingError
+from ..stages.bundle.bundle import Bundle, BundleError, make_bundle, trivial_bundle, z2_phase
+from ..stages.topology.naming import ClassBasis, NamingError
 from .query import settled_k
 from .results import CharacterSection, PipelineResult, flipped_loops
 
 if TYPE_CHECKING:  # the stages are imported where they run (a light import of the Pipeline)
-    from ..stages.cuts import HarmonicCut
-    from ..stages.homology import Topology
-    from ..stages.spectrum import SpectralProblem, Spectrum
-    from ..stages.zeroset import ZeroSurface
+    from ..stages.spectrum.spectrum import SpectralProblem, Spectrum
+    from ..stages.surfaces.cuts import HarmonicCut
+    from ..stages.surfaces.zeroset import ZeroSurface
+    from ..stages.topology.homology import Topology
 
 __all__ = ["CROSSINGS", "CharacterSection", "Pipeline", "PipelineResult", "check_crossings",
            "flipped_loops", "run_pipeline"]
@@ -65,8 +65,8 @@ class Pipeline:
     """Runs the stages on one domain and keeps their results between queries.
 
     ``crossings``: ``"resolve"`` (default) makes each zero surface that of the eigenfunction
-    with its near-crossings decided one way (:mod:`..stages.crossings`), ``"raw"`` keeps the
-    plain zero set; a surface made under one mode is cached apart from the other.
+    with its near-crossings decided one way (:mod:`..stages.surfaces.crossings`), ``"raw"`` keeps
+    the plain zero set; a surface made under one mode is cached apart from the other.
     ``default_flip``: the class a query without ``holonomy``/``flip`` means — loop names (a
     preset's ``[bundle] flip``), ``"all"`` (every generator, the default) or ``"none"``.
     """
@@ -102,9 +102,10 @@ class Pipeline:
 
     @staticmethod
     def _check_eigen(prob: SpectralProblem, eigen: int, order: int) -> int:
-        """The number of eigenpairs ``prob`` gives (:func:`..stages.spectrum.max_eigenpairs`),
+        """The number of eigenpairs ``prob`` gives
+        (:func:`..stages.spectrum.spectrum.max_eigenpairs`),
         after checking that eigenfunction index ``eigen`` is below it (one-line error)."""
-        from ..stages.spectrum import max_eigenpairs
+        from ..stages.spectrum.spectrum import max_eigenpairs
 
         kmax = max_eigenpairs(int(prob.dofs))
         if not 0 <= int(eigen) < kmax:
@@ -134,7 +135,7 @@ class Pipeline:
     def topology(self) -> Topology:
         """Stage 1: H_1(M;Z), Betti numbers, Z2 and integer cocycles (computed once), checked
         against the H_1 the domain declares it must have (``info["expected_h1"]``), if any."""
-        from ..stages.homology import compute_topology
+        from ..stages.topology.homology import compute_topology
 
         topo = self._timed("topology", lambda: compute_topology(self.mesh))
         want = self.domain.info.get("expected_h1")
@@ -148,7 +149,7 @@ class Pipeline:
     @cached_property
     def basis(self) -> ClassBasis:
         """The named basis of H^1(M;Z2) every query refers to (fixed once computed)."""
-        from ..stages.naming import class_basis
+        from ..stages.topology.naming import class_basis
 
         topo = self.topology
         return self._timed("naming", lambda: class_basis(
@@ -202,7 +203,7 @@ class Pipeline:
 
     # ------------------------------------------------------------------ stage 4
     def _problem(self, key: tuple, bundle: Bundle, order: int) -> SpectralProblem:
-        from ..stages.spectrum import SpectralProblem
+        from ..stages.spectrum.spectrum import SpectralProblem
 
         if key not in self._problems:
             cls = SpectralProblem
@@ -235,7 +236,7 @@ class Pipeline:
 
     @cached_property
     def _free_basis(self) -> tuple[np.ndarray, bool]:
-        from ..stages.naming import integer_dual_basis, loop_periods
+        from ..stages.topology.naming import integer_dual_basis, loop_periods
 
         Z = np.atleast_2d(np.asarray(self.topology.integer_cocycles, dtype=np.int64))
         loops = list(self.domain.loops)
@@ -287,7 +288,7 @@ class Pipeline:
         """Stages 2–3 for the character of H_1 with U(1) phases ``free`` (turns, one per free
         generator, :attr:`free_cocycles`) and roots of unity exp(2πi k_i/d_i) (``torsion``, one
         per torsion summand Z_{d_i}), paper §8. Real (ψ = ±1) when every holonomy is ±1."""
-        from ..stages.bundle import character_phase
+        from ..stages.bundle.bundle import character_phase
 
         key = self._character_key(free, torsion)
         if key not in self._bundles:
@@ -328,11 +329,11 @@ class Pipeline:
                           torsion: list[int] | None = None, order: int = 1, k: int = 10,
                           eigen: int = 0) -> CharacterSection:
         """Stage 5 for a character: eigenfunction ``eigen`` and its zero set — nodal curves
-        for a complex bundle (:func:`..stages.nodal.nodal_curves`), the zero surface when every
-        holonomy is ±1 (a real bundle, e.g. phase ½). Raises :class:`BundleError` for the
+        for a complex bundle (:func:`..stages.surfaces.nodal.nodal_curves`), the zero surface when
+        every holonomy is ±1 (a real bundle, e.g. phase ½). Raises :class:`BundleError` for the
         trivial bundle's constant ground state."""
-        from ..stages.nodal import nodal_curves
-        from ..stages.zeroset import zero_surface
+        from ..stages.surfaces.nodal import nodal_curves
+        from ..stages.surfaces.zeroset import zero_surface
 
         ckey = (*self._character_key(free, torsion), int(order))
         kmax = self._check_eigen(self._problem(ckey, self.character_bundle(free, torsion),
@@ -366,7 +367,7 @@ class Pipeline:
         :attr:`crossings`) is ``"raw"`` (:meth:`_resolved`). Extracted once per class,
         order, eigen index and mode while the eigenvector is the same; shared and
         read-only: see :meth:`_zero_set`."""
-        from ..stages.zeroset import zero_surface
+        from ..stages.surfaces.zeroset import zero_surface
 
         h = tuple(int(x) for x in h)
         mode = check_crossings(self.crossings if crossings is None else crossings)
@@ -395,13 +396,13 @@ class Pipeline:
     def _resolved(self, h: Class, order: int, k: int, eigen: int, vec: np.ndarray
                   ) -> ZeroSurface:
         """The zero set of ``vec`` with its near-crossings decided
-        (:func:`..stages.crossings.resolve_section`; the factors, solved only when asked for,
-        are the generators' lowest eigenfunctions when ``vec`` is the lowest of a class that
+        (:func:`..stages.surfaces.crossings.resolve_section`; the factors, solved only when asked
+        for, are the generators' lowest eigenfunctions when ``vec`` is the lowest of a class that
         flips several). Its topology gains ``crossings``: what was done, and the raw zero
         set's χ, loops, components and orientability when a node changed side."""
-        from ..stages.crossings import resolve_section, smooth_resolved
-        from ..stages.surftopo import TOPOLOGY_KEYS
-        from ..stages.zeroset import zero_surface
+        from ..stages.surfaces.crossings import resolve_section, smooth_resolved
+        from ..stages.surfaces.surftopo import TOPOLOGY_KEYS
+        from ..stages.surfaces.zeroset import zero_surface
 
         psi = self.bundle(h).psi(order)
         gens = [i for i, x in enumerate(h) if x] if eigen == 0 else []
@@ -432,8 +433,8 @@ class Pipeline:
 
     def cut(self, h: Class, phi: float = 0.5) -> tuple[ZeroSurface, HarmonicCut]:
         """The harmonic cut {u ≡ φ mod 1} of the class h (§10.3): (surface, potential).
-        Raises :class:`..stages.cuts.CutError` when h has no integer lift."""
-        from ..stages.cuts import cut_surface, harmonic_potential, integer_lift
+        Raises :class:`..stages.surfaces.cuts.CutError` when h has no integer lift."""
+        from ..stages.surfaces.cuts import cut_surface, harmonic_potential, integer_lift
 
         if not np.isfinite(phi):
             raise BundleError("$phi must be a finite number (the level of the cut, mod 1)",

@@ -17,9 +17,9 @@ from ..atomic import atomic_path
 from ..mesh.tetmesh import TetMesh
 
 if TYPE_CHECKING:
-    from ..stages.homology import Topology
-    from ..stages.naming import ClassBasis
-    from ..stages.spectrum import Spectrum
+    from ..stages.spectrum.spectrum import Spectrum
+    from ..stages.topology.homology import Topology
+    from ..stages.topology.naming import ClassBasis
 
 __all__ = ["atomic_path", "dumps", "jsonable", "spectrum_report", "surface_report",
            "topology_summary"]
@@ -53,7 +53,7 @@ def dumps(data: Any, indent: int | None = None) -> str:
 def topology_summary(mesh: TetMesh, topo: Topology, basis: ClassBasis | None = None) -> dict:
     """The ``flatbundle info --json`` contract keys; with a basis also ``generators`` (names)
     and ``loops`` (the loop names classes are measured on)."""
-    from ..stages.fem import volume
+    from ..stages.spectrum.fem import volume
 
     out = {
         "tets": mesh.n_tets,
@@ -79,8 +79,8 @@ def surface_report(surf: Any) -> dict:
     """The surface keys of every report (``surface --json``, ``run``'s report.json, the job's
     ``"surface"`` and ``"cut"``): the surface's topology (``surf.topology()``: χ, boundary
     loops, components, orientability, areas, …) then its curvature
-    (:func:`..stages.curvature.surface_curvature`)."""
-    from ..stages.curvature import surface_curvature
+    (:func:`..stages.surfaces.curvature.surface_curvature`)."""
+    from ..stages.surfaces.curvature import surface_curvature
 
     return {**surf.topology(), **surface_curvature(surf)}
 

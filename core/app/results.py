@@ -10,14 +10,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..mesh.tetmesh import TetMesh
-from ..stages.bundle import Bundle
-from ..stages.naming import ClassBasis
+from ..stages.bundle.bundle import Bundle
+from ..stages.topology.naming import ClassBasis
 
 if TYPE_CHECKING:  # the stages' result types, imported where they are made
-    from ..stages.homology import Topology
-    from ..stages.nodal import NodalCurves
-    from ..stages.spectrum import Spectrum
-    from ..stages.zeroset import ZeroSurface
+    from ..stages.spectrum.spectrum import Spectrum
+    from ..stages.surfaces.nodal import NodalCurves
+    from ..stages.surfaces.zeroset import ZeroSurface
+    from ..stages.topology.homology import Topology
 
 Class = tuple[int, ...]
 

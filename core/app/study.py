@@ -1,7 +1,8 @@
 """The resolution study (issue 11): is the zero surface of every class stable under the mesh?
 
 For each preset, each uniform resolution level and each element order, one
-:class:`.pipeline.Pipeline` solves every nonzero class of its :class:`..stages.naming.ClassBasis`
+:class:`.pipeline.Pipeline` solves every nonzero class of its
+:class:`..stages.topology.naming.ClassBasis`
 (all 2^n − 1 holonomy vectors) and measures the zero surface of eigenfunction ``eigen_index``;
 optionally the same classes are solved with ``--resolution adaptive`` (:mod:`.adaptive`).
 
@@ -15,7 +16,7 @@ Row format (one dict per preset × resolution × order × class; the JSON file i
     (the eigenvalue of the chosen eigenfunction, 0-based index eigen_index: λ0 for every link
     preset), product_corr (a class flipping several generators: :func:`product_correlation`;
     else None), crossings_resolved (near-crossing regions the surface decided:
-    ``stages.crossings``), raw_euler_characteristic, raw_boundary_loops, raw_components,
+    ``stages.surfaces.crossings``), raw_euler_characteristic, raw_boundary_loops, raw_components,
     raw_orientable (the plain zero set's topology: the same as the surface's when nothing was
     resolved), seconds, rounds (adaptive: number of rounds; else 0), converged (adaptive: the last
     two rounds agreed), error ("" or the one-line reason a row has no surface)
@@ -44,7 +45,7 @@ from .pipeline import flipped_loops
 from .query import Query
 
 if TYPE_CHECKING:
-    from ..stages.naming import ClassBasis
+    from ..stages.topology.naming import ClassBasis
     from .pipeline import Pipeline
 
 #: the link and knot presets of the study
@@ -75,7 +76,7 @@ def product_correlation(pipe: Pipeline, h: tuple[int, ...], order: int, k: int, 
     Π ψ_{e_i}, so the product of sections of L_{e_i} is a section of L_h). Near 1 the zero
     set of f_h is close to ∪ Σ_{e_i}, which is singular where the Σ_{e_i} cross: its topology
     is then decided by the small remainder and changes with the mesh."""
-    from ..stages.crossings import product_fit
+    from ..stages.surfaces.crossings import product_fit
 
     gens = [i for i, x in enumerate(h) if x]
     if len(gens) < 2:

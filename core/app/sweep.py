@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..progress import Progress
-from ..stages.bundle import BundleError
+from ..stages.bundle.bundle import BundleError
 from .pipeline import Pipeline
 from .query import settled_k
 

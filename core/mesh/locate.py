@@ -2,7 +2,7 @@
 
 A geometric query in model coordinates (``TetMesh.corners``, so it works on glued manifolds in
 the fundamental domain): used to follow a polyline through the mesh (the holonomy of a loop,
-stage 2 in :mod:`..stages.loops`) and to check that a meridian fits outside a carved tube
+stage 2 in :mod:`..stages.topology.loops`) and to check that a meridian fits outside a carved tube
 (:mod:`..manifolds.carving`).
 """
 

@@ -1,12 +1,12 @@
 """The bundle Laplacian's lowest eigenpairs on PETSc/SLEPc under MPI (``--solver slepc``).
 
-Same pencil as :mod:`..stages.fem` (paper §7: ``A[σ,μ] += conj(ψ_τσ) ψ_τμ K^τ_σμ``, likewise B)
-and the same answer contract as :class:`..stages.spectrum.SpectralProblem`: the lowest k
-eigenpairs ascending, B-orthonormal, fixed phase, every copy of the k-th eigenvalue included.
+Same pencil as :mod:`..stages.spectrum.fem` (paper §7: ``A[σ,μ] += conj(ψ_τσ) ψ_τμ K^τ_σμ``,
+likewise B) and the same answer contract as
+:class:`..stages.spectrum.spectrum.SpectralProblem`: the lowest k eigenpairs ascending, B-orthonormal, fixed phase, every copy of the k-th eigenvalue included.
 
 Distribution. Every rank holds the mesh and ψ (computed by the same deterministic code) and the
 partition of :func:`.partition.partition` (a Morton curve). It computes, with
-:func:`..stages.fem.element_matrices`, the element matrices of the tets that touch its DOFs
+:func:`..stages.spectrum.fem.element_matrices`, the element matrices of the tets that touch its DOFs
 (its own and a layer of ghosts), keeps its own rows and hands them summed as CSR to MPI AIJ
 matrices (``createAIJ(csr=...)``: exact preallocation, no entry crosses ranks).
 
@@ -16,8 +16,8 @@ eigenvalue twice; the gathered vectors z = u + i v span the complex eigenspaces,
 Rayleigh–Ritz step (with A x and B x gathered) returns each eigenvalue once.
 
 Solvers. ``slepc``: Krylov–Schur on the shift-invert operator (A − σB)⁻¹B, σ the shift of
-:func:`..stages.spectrum.default_shift`, MUMPS Cholesky of A − σB. ``slepc-iterative``: LOBPCG
-(a block method, block = all wanted pairs) preconditioned by GAMG on A − σB: no factor, least
+:func:`..stages.spectrum.spectrum.default_shift`, MUMPS Cholesky of A − σB. ``slepc-iterative``:
+LOBPCG (a block method, block = all wanted pairs) preconditioned by GAMG on A − σB: no factor, least
 memory. Repeated eigenvalues: single-vector Krylov–Schur may miss a copy, so after the solve it
 is run again on the B-complement of the found vectors (SLEPc's deflation space) from a fresh
 start; an eigenvalue there at or below the k-th cluster is a missing copy and is added, until
@@ -34,9 +34,16 @@ import numpy as np
 
 from ..errors import SolverError
 from ..mesh.tetmesh import TetMesh
-from ..stages.borth import fix_phase
-from ..stages.fem import element_matrices, psi_array, tet_dofs
-from ..stages.spectrum import CLUSTER_RTOL, Spectrum, Timer, checked_k, cluster_end, max_eigenpairs
+from ..stages.spectrum.borth import fix_phase
+from ..stages.spectrum.fem import element_matrices, psi_array, tet_dofs
+from ..stages.spectrum.spectrum import (
+    CLUSTER_RTOL,
+    Spectrum,
+    Timer,
+    checked_k,
+    cluster_end,
+    max_eigenpairs,
+)
 from .partition import partition
 from .petsc_env import import_slepc
 
@@ -64,7 +71,7 @@ def _real_form(E: np.ndarray) -> np.ndarray:
 
 class SlepcProblem:
     """The distributed pencil of one mesh, bundle and order; :meth:`lowest` as in
-    :class:`..stages.spectrum.SpectralProblem` (collective: every rank calls it alike)."""
+    :class:`..stages.spectrum.spectrum.SpectralProblem` (collective: every rank calls it alike)."""
 
     def __init__(self, mesh: TetMesh, psi=None, order: int = 1, solver: str = "slepc",
                  shift: float | None = None) -> None:

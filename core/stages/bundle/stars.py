@@ -21,8 +21,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from ..mesh.starlinks import VertexStars
-from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
+from ...mesh.starlinks import VertexStars
+from ...mesh.tetmesh import LOCAL_EDGES, TetMesh
 
 
 class StarForest:
@@ -59,9 +59,9 @@ class StarForest:
 
     @classmethod
     def of_vertex_stars(cls, vs: VertexStars) -> StarForest:
-        """The forest of the vertex stars from their table (:class:`..mesh.starlinks.VertexStars`):
+        """The forest of the vertex stars from their table (:class:`...mesh.starlinks.VertexStars`):
         each star rooted at its lowest node, the table's one BFS from a super-source
-        (:attr:`~..mesh.starlinks.VertexStars.search`), each tree link read from the table (no
+        (:attr:`~...mesh.starlinks.VertexStars.search`), each tree link read from the table (no
         search of the links). A star that is not connected (unchecked mesh) falls back to the
         general form."""
         n = vs.nbr.shape[0]

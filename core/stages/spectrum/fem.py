@@ -11,7 +11,7 @@ coordinates (metric ``G = mesh.metric``). A and B are Hermitian (real symmetric 
 
 DOFs: P1 = vertex ids; P2 = vertex ids, then ``n_vertices + edge id`` (edge midpoints); the local
 node order in a tet is its 4 vertices, then its 6 edges in LOCAL_EDGES order. The reference
-element (nodes, basis, moments, quadrature) lives in core/stages/elements.py.
+element (nodes, basis, moments, quadrature) lives in core/stages/spectrum/elements.py.
 
 Euclidean metric: exact element integrals (closed forms through barycentric moments
 ``∫_τ λ^α = 6|τ| α!/(|α|+3)!``). Other metrics: a collapsed Gauss–Jacobi (Stroud conical product)
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..hugepages import before_large_arrays
-from ..mesh.tetmesh import TetMesh
+from ...hugepages import before_large_arrays
+from ...mesh.tetmesh import TetMesh
 from .elements import REFERENCE_MATRICES, basis_values, tet_quadrature
 
 __all__ = ["Assembly", "assemble", "element_matrices", "grads_and_volumes", "tet_dofs", "volume"]
@@ -150,7 +150,7 @@ def assemble(mesh: TetMesh, psi=None, order: int = 1) -> Assembly:
     ``psi``: None (trivial bundle), an (m,4) / (m,10) array of ψ(U_τ,U_σ) for the local nodes
     (P1 / P2), or a Bundle with ``psi_vertex`` / ``psi_p2``. Real (float64) matrices when every ψ
     is real (±1), complex128 Hermitian otherwise. Turns numpy's huge-page advice off first
-    where it stalls (:func:`..hugepages.before_large_arrays`).
+    where it stalls (:func:`...hugepages.before_large_arrays`).
     """
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, not {order!r}")

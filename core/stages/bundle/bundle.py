@@ -25,13 +25,13 @@ from functools import cached_property
 
 import numpy as np
 
-from ..errors import InputError
-from ..mesh.tetmesh import TetMesh
+from ...errors import InputError
+from ...mesh.tetmesh import TetMesh
 from .stars import StarForest, mesh_stars
 
 
 class BundleError(InputError):
-    """The requested connection is not flat / not valid on this mesh (data: :mod:`..errors`)."""
+    """The requested connection is not flat / not valid on this mesh (data: :mod:`...errors`)."""
 
 
 @dataclass(frozen=True, eq=False)

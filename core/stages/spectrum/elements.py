@@ -30,7 +30,7 @@ from math import factorial
 import numpy as np
 from scipy.special import roots_jacobi
 
-from ..mesh.tetmesh import LOCAL_EDGES
+from ...mesh.tetmesh import LOCAL_EDGES
 
 __all__ = ["OPPOSITE_EDGES", "P2_QUADRATIC_FORMS", "P2_SUBTETS", "REFERENCE_MATRICES",
            "barycentric_moments", "basis_values", "node_positions", "p2_cells",

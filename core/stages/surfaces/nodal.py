@@ -36,9 +36,9 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, depth_first_order
 
-from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
-from .elements import P2_SUBTETS, node_positions, p2_cells, reference_nodes
-from .fem import tet_dofs
+from ...mesh.tetmesh import LOCAL_EDGES, TetMesh
+from ..spectrum.elements import P2_SUBTETS, node_positions, p2_cells, reference_nodes
+from ..spectrum.fem import tet_dofs
 
 __all__ = ["NodalCurves", "nodal_curves"]
 

@@ -31,10 +31,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh.tetmesh import TetMesh
-from .elements import P2_QUADRATIC_FORMS
-from .fem import grads_and_volumes, tet_dofs
-from .sections import barycentric
+from ...mesh.tetmesh import TetMesh
+from ..bundle.sections import barycentric
+from ..spectrum.elements import P2_QUADRATIC_FORMS
+from ..spectrum.fem import grads_and_volumes, tet_dofs
 
 __all__ = ["QUANTILES", "curvature_summary", "recovered_gradients", "section_curvature",
            "recovered_hessians", "section_mean_curvature",

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh.trisurf import face_vectors, vertex_normals
+from ...mesh.trisurf import face_vectors, vertex_normals
 
 __all__ = ["cotan_laplacian", "mean_curvature_stats", "mixed_areas", "surface_curvature",
            "taubin_smooth", "vertex_mean_curvature"]

@@ -52,10 +52,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
+from ...mesh.tetmesh import LOCAL_EDGES, TetMesh
+from ..spectrum.elements import node_positions, p2_cells
+from ..spectrum.fem import tet_dofs
 from .curvature import taubin_smooth
-from .elements import node_positions, p2_cells
-from .fem import tet_dofs
 from .zeroset import ZeroSurface, crossed_cells, real_psi, real_values, zero_surface
 
 __all__ = ["PRODUCT_CORR", "RHO", "Resolution", "near_singular_tets", "product_fit",

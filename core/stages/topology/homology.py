@@ -31,7 +31,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
-from ..mesh.tetmesh import LOCAL_EDGES, LOCAL_FACES, TetMesh
+from ...mesh.tetmesh import LOCAL_EDGES, LOCAL_FACES, TetMesh
 from .loops import loop_holonomy, tree_loops
 from .reduction import (
     TopologyError,

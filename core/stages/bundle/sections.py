@@ -1,6 +1,6 @@
 """Sections of flat bundles at points, and the phase winding of a complex section along a loop.
 
-Independent of the nodal-line extraction (:mod:`.nodal`): a point is located in a tet, the
+Independent of the nodal-line extraction (:mod:`..surfaces.nodal`): a point is located in a tet, the
 section is evaluated there in that tet's trivialization, ``u_τ(x) = Σ_n φ_n(λ) ψ_τn f^n`` (paper
 §6–7), and two tets τ, τ' sharing a vertex σ compare values by parallel transport through the
 star of σ: ``u_τ = (ψ_τσ / ψ_τ'σ) u_τ'`` (flat, and the star is a ball, so any shared vertex
@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh.locate import locate_points
-from ..mesh.tetmesh import TetMesh
-from .elements import P2_QUADRATIC_FORMS
-from .fem import tet_dofs
+from ...mesh.locate import locate_points
+from ...mesh.tetmesh import TetMesh
+from ..spectrum.elements import P2_QUADRATIC_FORMS
+from ..spectrum.fem import tet_dofs
 
 __all__ = ["Winding", "barycentric", "phase_winding", "section_values"]
 

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..mesh.manifold import components_per_group
+from ...mesh.manifold import components_per_group
 
 __all__ = ["TOPOLOGY_KEYS", "TriangleEdges", "mismatched_edges", "surface_topology",
            "topology_and_boundary", "triangle_edges"]

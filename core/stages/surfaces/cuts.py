@@ -36,10 +36,10 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh.tetmesh import LOCAL_FACES, TetMesh
-from .fem import element_matrices, grads_and_volumes
-from .loops import step_triangles
-from .stars import mesh_stars
+from ...mesh.tetmesh import LOCAL_FACES, TetMesh
+from ..bundle.stars import mesh_stars
+from ..spectrum.fem import element_matrices, grads_and_volumes
+from ..topology.loops import step_triangles
 from .zeroset import ZeroSurface, march_tets
 
 __all__ = ["HarmonicCut", "cut_surface", "harmonic_potential", "harmonic_potentials"]
@@ -113,7 +113,7 @@ def _offsets(mesh: TetMesh, cocycle: np.ndarray) -> np.ndarray:
 
 
 def _solve(A: sp.csr_matrix, rhs: np.ndarray, free: np.ndarray) -> np.ndarray:
-    from .factorizations import SuperLUFactorization
+    from ..spectrum.factorizations import SuperLUFactorization
 
     Af = A[free][:, free].tocsc()
     lu = SuperLUFactorization(Af)
@@ -158,7 +158,7 @@ def harmonic_potential(mesh: TetMesh, cocycle: np.ndarray) -> HarmonicCut:
 def harmonic_potentials(mesh: TetMesh, topology=None) -> list[HarmonicCut]:
     """One harmonic potential per integer generator (``topology.integer_cocycles``)."""
     if topology is None:
-        from .homology import compute_topology
+        from ..topology.homology import compute_topology
 
         topology = compute_topology(mesh)
     return [harmonic_potential(mesh, c) for c in topology.integer_cocycles]
@@ -211,16 +211,16 @@ def _empty(mesh: TetMesh) -> ZeroSurface:
 
 def integer_lift(mesh: TetMesh, topology, basis, h: tuple[int, ...] | list[int]) -> np.ndarray:
     """An integer cocycle c whose reduction mod 2 is the Z2 class Σ h_j γ_j of ``basis``
-    (:class:`.naming.ClassBasis`), for its harmonic cut (§10.3). Raises :class:`CutError` when
-    there is none (a class with nonzero Bockstein: H_1 has even torsion it sees).
+    (:class:`..topology.naming.ClassBasis`), for its harmonic cut (§10.3). Raises :class:`CutError`
+    when there is none (a class with nonzero Bockstein: H_1 has even torsion it sees).
 
     When the basis is dual to its loops and the integer periods around them are unimodular, c
     is the integer class with period h_j ∈ {0, 1} around loop j (the cut of "flip around A" is
     the Seifert surface of A). Otherwise c = Σ a_k c_k over ``topology.integer_cocycles`` with
     a solved over Z2 from the holonomies around the topology's own dual loops, which detect
     H^1(M;Z2)."""
-    from .naming import integer_dual_basis, loop_periods
-    from .reduction import solve_gf2
+    from ..topology.naming import integer_dual_basis, loop_periods
+    from ..topology.reduction import solve_gf2
 
     h = np.asarray(h, dtype=np.int64)
     if not h.any():

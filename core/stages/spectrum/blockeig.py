@@ -82,8 +82,9 @@ Cost. Every step is one block solve of the pending block (p columns) plus O(n·m
 for the reorthogonalisation (m = basis size). The default start block is 2: the cheapest when
 a block costs as much per column as single solves, and the growth rule above handles
 multiplicities. The spectrum stage passes the factorization's own ``block`` instead: CHOLMOD
-(core/stages/factorizations.py) solves four columns per pass over L, so a block of 4 costs about
-1.6 single solves, and it takes fewer steps *and* less time than a block of 2 at every k measured
+(core/stages/spectrum/factorizations.py) solves four columns per pass over L, so a block of 4 costs
+about 1.6 single solves, and it takes fewer steps *and* less time than a block of 2 at every k
+measured
 (benchmarks/bench_eigensolve.py: 26 steps instead of 38 at k = 10, 60 instead of 101 at k = 50,
 ~200k tets); blocks of 3 or 8 take longer. At k = 50 the CGS2 reorthogonalisation against the
 basis (four passes over an n x m array per step, m ≲ 240) costs about as much as the solves.
@@ -101,7 +102,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ..errors import Phrased
+from ...errors import Phrased
 from .borth import (
     canonical_clusters,
     cluster_ranges,
@@ -136,7 +137,7 @@ _OPTS = {
 
 class NoConvergence(Phrased, RuntimeError):
     """``max_restarts`` thick restarts were not enough; ``stats`` says how far it got (the
-    message may name a setting as ``$field``, :mod:`..errors`)."""
+    message may name a setting as ``$field``, :mod:`...errors`)."""
 
     def __init__(self, msg: str, stats: dict, **data: Any) -> None:
         super().__init__(msg, **data)

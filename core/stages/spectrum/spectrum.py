@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..errors import InputError
-from ..mesh.tetmesh import TetMesh
-from ..progress import Progress
+from ...errors import InputError
+from ...mesh.tetmesh import TetMesh
+from ...progress import Progress
 from .blockeig import NoConvergence
 from .borth import fix_phase
 from .factorizations import (
@@ -306,7 +306,7 @@ class SpectralProblem:
         receives ``("spectrum", share)`` while the block eigensolver runs: the share of the k'
         wanted pairs that has converged (:func:`.blockeig.converged_share`), increasing, in
         (0, 1); the factorization before it has no fraction (nothing is reported then)."""
-        from ..progress import Cancelled
+        from ...progress import Cancelled
 
         n, kmax = self.dofs, checked_k(k, self.dofs, self.order)
         t0 = time.perf_counter()

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
-from ..mesh.tetmesh import TetMesh
+from ...errors import InputError
+from ...mesh.tetmesh import TetMesh
 from .reduction import solve_gf2
 
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
 
-from ..mesh.locate import locate_points
-from ..mesh.polylines import arc_length, at_arc_length
-from ..mesh.tetmesh import LOCAL_FACES, TetMesh
+from ...mesh.locate import locate_points
+from ...mesh.polylines import arc_length, at_arc_length
+from ...mesh.tetmesh import LOCAL_FACES, TetMesh
 from .reduction import TopologyError
 
 __all__ = ["holonomy_along_polyline", "loop_holonomy", "loop_polyline", "primal_edge_cycle"]

@@ -29,7 +29,7 @@ import warnings
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh.local import LOCAL_EDGES
+from ...mesh.local import LOCAL_EDGES
 from .blockeig import NoConvergence
 from .borth import relative_residuals
 from .factorizations import make_factorization

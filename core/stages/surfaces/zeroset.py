@@ -45,10 +45,10 @@ from typing import Any
 
 import numpy as np
 
-from ..mesh.metric import EUCLIDEAN
-from ..mesh.tetmesh import LOCAL_EDGES, TetMesh
-from .elements import node_positions, p2_cells, reference_nodes
-from .fem import tet_dofs
+from ...mesh.metric import EUCLIDEAN
+from ...mesh.tetmesh import LOCAL_EDGES, TetMesh
+from ..spectrum.elements import node_positions, p2_cells, reference_nodes
+from ..spectrum.fem import tet_dofs
 from .slivers import merge_slivers
 from .surftopo import (
     TOPOLOGY_KEYS,
