@@ -42,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .texts import job_error_text
+
 #: directory of the package (the extension root): ``.../flatbundle`` or the dev checkout
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
@@ -252,7 +254,7 @@ class _Child:
             self.stage = str(msg["stage"])
             self.fraction = float(msg.get("fraction", self.fraction))
         if msg.get("error"):
-            self.error = str(msg["error"])
+            self.error = job_error_text(msg)
 
     def _stderr_sentence(self, code: int) -> str:
         if code < 0 and os.name == "posix":

@@ -143,14 +143,35 @@ def panel_words(message: str) -> str:
     return _OPTION.sub(name, message)
 
 
+#: the settings the core's errors name (``$field``, :data:`..core.errors.FIELDS`) as the panel
+#: names them: its controls' labels, in quotes
+PANEL_NAMES = {field: f'"{label}"' for field, label in CONTROLS.items()}
+
+
+def job_error_text(msg: dict) -> str:
+    """The job's error line (``{"error", "template", ...}``, :func:`..core.app.job
+    .error_message`) as one sentence in the panel's words: the template's settings named by
+    their controls (:data:`PANEL_NAMES`), else the sentence with its options renamed
+    (:func:`panel_words`)."""
+    from ..core.errors import worded
+
+    template = msg.get("template")
+    text = worded(str(template), PANEL_NAMES) if template else str(msg.get("error") or "")
+    text = panel_words(text.replace('"Flip" / "Flip"', '"Flip"').strip().rstrip("."))
+    return text[:1].upper() + text[1:] + "."
+
+
 def error_text(exc: BaseException, starting: bool = False) -> str:
     """One sentence for the user from an exception of the job (or of starting its child),
-    in the panel's words (:func:`panel_words`)."""
-    from ..core.app.job import JobError
+    in the panel's words (:func:`job_error_text`)."""
+    from ..core.app.job import JobError, error_message
+    from ..core.errors import Phrased
     from .spec import SourceError
 
-    if isinstance(exc, SourceError | JobError):
+    if isinstance(exc, SourceError):
         return panel_words(str(exc))
+    if isinstance(exc, JobError | Phrased):
+        return job_error_text(error_message(exc))
     if isinstance(exc, ImportError):
         return f"The flatbundle core is incomplete here ({exc})."
     if isinstance(exc, MemoryError):

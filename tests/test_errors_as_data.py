@@ -107,3 +107,18 @@ def test_a_bad_spec_field_is_named_as_data(capsys, tmp_path, spec, field):
     assert job.main([str(tmp_path / "spec.json"), str(tmp_path / "out")]) == 2
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["field"] == field and "value" in line
+
+
+def test_the_panel_words_a_job_error_line_by_its_controls():
+    """The child's JSON error line carries the template; the add-on (no bpy needed) names each
+    setting by the panel's control, and a line without data keeps its sentence."""
+    from flatbundle.core.app.job import error_message
+    from flatbundle.core.errors import InputError
+    from flatbundle.flatbundle_addon.texts import job_error_text
+
+    msg = error_message(InputError("raise $k above $eigen or choose another class ($flip / "
+                                   "$holonomy)", field="k", value=3, limit=4))
+    assert msg["field"] == "k" and "--" not in msg["error"]
+    assert job_error_text(msg) == ('Raise "Eigenfunctions" above "Surface from eigenfunction" '
+                                   'or choose another class ("Flip").')
+    assert job_error_text({"error": "The mesh is empty."}) == "The mesh is empty."
