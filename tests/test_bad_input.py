@@ -36,6 +36,7 @@ def run_json(capsys, *argv: str) -> dict:
 
 
 def _write_obj(path: Path, V: np.ndarray, F: np.ndarray) -> Path:
+    V = np.asarray(V, float).tolist()  # Python floats: numpy 2's repr is 'np.float64(...)'
     lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in V] + [f"f {a} {b} {c}" for a, b, c in F + 1]
     path.write_text("\n".join(lines) + "\n")
     return path
