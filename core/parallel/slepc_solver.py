@@ -2,7 +2,8 @@
 
 Same pencil as :mod:`..stages.spectrum.fem` (paper §7: ``A[σ,μ] += conj(ψ_τσ) ψ_τμ K^τ_σμ``,
 likewise B) and the same answer contract as
-:class:`..stages.spectrum.spectrum.SpectralProblem`: the lowest k eigenpairs ascending, B-orthonormal, fixed phase, every copy of the k-th eigenvalue included.
+:class:`..stages.spectrum.spectrum.SpectralProblem`: the lowest k eigenpairs ascending,
+B-orthonormal, fixed phase, every copy of the k-th eigenvalue included.
 
 Distribution. Every rank holds the mesh and ψ (computed by the same deterministic code) and the
 partition of :func:`.partition.partition` (a Morton curve). It computes, with
