@@ -75,7 +75,7 @@ def test_fixture_expected_volumes_are_exact():
 
 @pytest.mark.parametrize("name", sorted(EXPECT))
 def test_fixture_homology(name):
-    from flatbundle.core.stages import homology as topology
+    from flatbundle.core.stages.topology import homology as topology
     mesh, _ = _fixture(name)
     t = topology.compute_topology(mesh)
     assert t.h1_rank == EXPECT[name][1]
