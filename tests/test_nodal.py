@@ -75,7 +75,8 @@ def check_discs(mesh, res, order, radii, min_ok, seed=0):
     curves, f, psi = res.curves, res.vector, res.bundle.psi(order)
     P = curves.segment_points
     rng = np.random.default_rng(seed)
-    pick = rng.choice(len(P), size=min(len(P), 24), replace=False)
+    long = np.flatnonzero(np.linalg.norm(P[:, 1] - P[:, 0], axis=1) > 0)  # a normal to stand on
+    pick = rng.choice(long, size=min(len(long), 24), replace=False)
     ok, nonzero = 0, 0
     for j in pick:
         c0 = P[j].mean(0)
