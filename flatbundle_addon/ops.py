@@ -239,8 +239,10 @@ class FLATBUNDLE_OT_use_eigenfunction(bpy.types.Operator):
                                  description="Index of the eigenfunction to use (0 = lowest)")
 
     def execute(self, context):
+        from ..core.app.query import settled_k
+
         settings = context.scene.flatbundle
-        settings.k = max(settings.k, self.index + 1)
+        settings.k = settled_k(settings.k, self.index)
         settings.eigen = self.index
         mode = "EXEC_DEFAULT" if bpy.app.background or context.window is None \
             else "INVOKE_DEFAULT"

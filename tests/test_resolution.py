@@ -153,15 +153,22 @@ class _Stop(ValueError):
     pass
 
 
-def test_the_cli_parses_once_and_the_mesher_receives_the_value(monkeypatch, capsys):
-    calls = _spy_parse(monkeypatch)
-    got = {}
+def _stop_at_the_mesher(monkeypatch) -> dict:
+    """The surface mesher replaced by one that records its keywords (the dict returned) and
+    stops the run."""
+    got: dict = {}
 
     def surface_domain(V, F, which, **kw):
         got.update(kw)
         raise _Stop("stop")
 
     monkeypatch.setattr(user_surfaces, "surface_domain", surface_domain)
+    return got
+
+
+def test_the_cli_parses_once_and_the_mesher_receives_the_value(monkeypatch, capsys):
+    calls = _spy_parse(monkeypatch)
+    got = _stop_at_the_mesher(monkeypatch)
     assert main(["info", SURFACE, "--resolution", "preview"]) == 2
     assert "stop" in capsys.readouterr().err
     assert got["resolution"] == Resolution("preview")
@@ -171,13 +178,7 @@ def test_the_cli_parses_once_and_the_mesher_receives_the_value(monkeypatch, caps
 def test_the_job_parses_once_at_its_door(monkeypatch):
     custom = Resolution.parse(CUSTOM)
     calls = _spy_parse(monkeypatch)
-    got = {}
-
-    def surface_domain(V, F, which, **kw):
-        got.update(kw)
-        raise _Stop("stop")
-
-    monkeypatch.setattr(user_surfaces, "surface_domain", surface_domain)
+    got = _stop_at_the_mesher(monkeypatch)
     from flatbundle.core.app import sources
 
     monkeypatch.setattr(sources, "surface_arrays", lambda path: (None, None))

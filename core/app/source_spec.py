@@ -99,8 +99,7 @@ class SourceSpec:
         plan = MeshPlan.parse(resolution)
         path, check = Path(arg), not plan.adaptive
         suffix = path.suffix.lower()
-        resolution = plan
-        opts = dict(domain=domain, margin=margin, mesher=mesher, resolution=resolution,
+        opts = dict(domain=domain, margin=margin, mesher=mesher, resolution=plan,
                     query=None if check else (query or Query()))
         if suffix in CURVE_SUFFIXES:
             if check and not path.exists():
